@@ -1,0 +1,51 @@
+"""The ``vfsensor`` command. Each subcommand lives in a module of this package that
+defines ``register(subparsers)``; errors print one line and exit non-zero."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from vfsensor.errors import VfsensorError
+
+COMMANDS = ["simulate", "residual", "estimate", "validate", "localize", "demo", "bench"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every available subcommand."""
+    parser = argparse.ArgumentParser(prog="vfsensor", description=(
+        "A virtual force sensor: contact detection, location and force from a robot's "
+        "joint signals and an optional depth camera."))
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"vfsensor.cli.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"vfsensor.cli.{name}":
+                continue  # command not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 success, 1 bad input, 2 usage)."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except VfsensorError as exc:
+        print(f"vfsensor {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"vfsensor {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"vfsensor {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

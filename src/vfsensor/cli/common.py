@@ -1,0 +1,49 @@
+"""Options shared by several subcommands."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from vfsensor.errors import InputError
+from vfsensor.model import RobotModel
+from vfsensor.observer import JointFriction, MomentumObserver
+
+
+def add_robot(parser: argparse.ArgumentParser) -> None:
+    """``--robot``: a bundled robot name or a URDF path."""
+    parser.add_argument("--robot", default="lwr4",
+                        help="bundled robot (lwr4, planar3r) or path to a URDF file (default: lwr4)")
+
+
+def add_observer(parser: argparse.ArgumentParser) -> None:
+    """The momentum observer's options."""
+    parser.add_argument("--gain", default="50", help="observer gain K_I [1/s]: one value, or n comma-separated")
+    parser.add_argument("--no-dq", action="store_true",
+                        help="ignore logged velocities and derive them from q (encoder positions only)")
+    parser.add_argument("--viscous", default="0", help="viscous friction [Nm s/rad], one or n values")
+    parser.add_argument("--coulomb", default="0", help="Coulomb friction [Nm], one or n values")
+
+
+def floats(text: str, name: str) -> np.ndarray:
+    """Comma-separated numbers, as an array; InputError naming the option otherwise."""
+    try:
+        return np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise InputError(f"{name} must be numbers separated by commas, got {text!r}") from None
+
+
+def _per_joint(text: str, name: str, n: int) -> np.ndarray:
+    values = floats(text, name)
+    if values.size not in (1, n):
+        raise InputError(f"{name} takes 1 or {n} values, got {values.size}")
+    return values if values.size == n else np.full(n, values[0])
+
+
+def make_observer(args: argparse.Namespace, robot: RobotModel) -> MomentumObserver:
+    """The observer the options describe."""
+    viscous = _per_joint(args.viscous, "--viscous", robot.n)
+    coulomb = _per_joint(args.coulomb, "--coulomb", robot.n)
+    friction = JointFriction(viscous, coulomb) if np.any(viscous) or np.any(coulomb) else None
+    return MomentumObserver(robot, _per_joint(args.gain, "--gain", robot.n), friction=friction)

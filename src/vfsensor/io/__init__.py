@@ -1,0 +1,1 @@
+"""Reading and writing what vfsensor consumes and produces: logs, tables, recordings."""

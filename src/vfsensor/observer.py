@@ -1,0 +1,115 @@
+"""The momentum-based residual observer, eq. (6) of the paper.
+
+r(t) = K_I (p(t) - p(0) - int_0^t (tau + C^T(q, dq) dq - g(q) + r) ds),   p = M(q) dq,
+
+whose dynamics are the first-order filter dr/dt = K_I (tau_ext - r). A naive Euler step
+of this filter diverges once K_I dt > 2; here the filter is discretized exactly for an
+input held over each sample (r_k = a r_{k-1} + (1 - a) u_k, a = exp(-K_I dt)), with u_k the
+momentum balance over the step, so the observer is stable and accurate for any gain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfsensor._checks import positive, vector
+from vfsensor.errors import InputError
+from vfsensor.model import ModelState, RobotModel
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """Joint friction tau_f = viscous * dq + coulomb * tanh(dq / smoothing).
+
+    Attributes:
+        viscous: (n,) or scalar [Nm s/rad].
+        coulomb: (n,) or scalar [Nm].
+        smoothing: velocity [rad/s] below which the Coulomb term fades to zero.
+    """
+
+    viscous: Any = 0.0
+    coulomb: Any = 0.0
+    smoothing: float = 0.01
+
+    def torque(self, dq: Array) -> Array:
+        """Friction torque [Nm] opposing the motion at joint velocities dq [rad/s]."""
+        return np.asarray(self.viscous) * dq + np.asarray(self.coulomb) * np.tanh(dq / self.smoothing)
+
+
+class MomentumObserver:
+    """External joint torque estimate r [Nm] from q, dq (or q alone) and the applied tau.
+
+    Args:
+        robot: the robot model (name, URDF path or RobotModel).
+        gain: K_I [1/s], scalar or (n,) per joint; the residual's bandwidth.
+        friction: optional joint friction model, subtracted from the applied torque.
+
+    After each ``update`` the tick's ModelState is available as ``state``, so the rest of
+    the pipeline reads the same model update.
+    """
+
+    def __init__(self, robot: str | RobotModel, gain: Any = 50.0,
+                 friction: JointFriction | None = None) -> None:
+        self.robot = RobotModel.load(robot)
+        self.gain = positive(gain, self.robot.n, "observer gain K_I")
+        self.friction = friction
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past: the next sample starts the observer again (r = 0)."""
+        self.state: ModelState | None = None
+        self.residual = np.zeros(self.robot.n)
+        self._t: float | None = None
+        self._q: Array | None = None
+        self._p: Array = np.zeros(self.robot.n)
+        self._beta: Array = np.zeros(self.robot.n)
+
+    def update(self, t: float, q: Any, tau: Any, dq: Any = None) -> Array:
+        """Feed one sample and return the residual r (n,) [Nm].
+
+        Args:
+            t: time stamp [s], strictly increasing.
+            q: (n,) joint positions [rad].
+            tau: (n,) joint torques applied by the drives [Nm].
+            dq: (n,) measured joint velocities [rad/s]; None derives them from q
+                by a backward difference (the observer then starts at the second sample).
+        """
+        robot = self.robot
+        if not np.isfinite(t):
+            raise InputError(f"time stamp must be finite, got {t}")
+        if self._t is not None and t <= self._t:
+            raise InputError(f"time stamps must increase strictly: {t} after {self._t}")
+        q = robot.check_q(q)
+        tau = vector(tau, robot.n, "tau")
+        if dq is None:
+            if self._q is None or self._t is None:
+                self._t, self._q = float(t), q
+                return self.residual.copy()
+            dq = (q - self._q) / (t - self._t)
+        state = robot.update(q, dq)
+        applied = tau if self.friction is None else tau - self.friction.torque(state.dq)
+        beta = applied + state.coriolis_t_dq - state.gravity
+        p = state.momentum
+        if self.state is not None and self._t is not None:
+            dt = t - self._t
+            # Momentum balance over the step: its mean rate is the held filter input.
+            u = (p - self._p) / dt - 0.5 * (beta + self._beta)
+            a = np.exp(-self.gain * dt)
+            self.residual = a * self.residual + (1.0 - a) * u
+        self._t, self._q, self._p, self._beta, self.state = float(t), q, p, beta, state
+        return self.residual.copy()
+
+    def run(self, t: Any, q: Any, tau: Any, dq: Any = None, progress: bool = False) -> Array:
+        """The residual over a whole log: (N,) times, (N, n) arrays; returns (N, n) [Nm]."""
+        from vfsensor.progress import bar
+
+        self.reset()
+        dq_rows = [None] * len(t) if dq is None else dq
+        return np.array([self.update(t[k], q[k], tau[k], dq_rows[k])
+                         for k in bar(range(len(t)), "residual", progress)])

@@ -1,0 +1,1 @@
+"""The MuJoCo world of the paper's experiments: robot, scene, agents, sensors."""

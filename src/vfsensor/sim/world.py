@@ -1,0 +1,385 @@
+"""The MuJoCo world: the robot from its URDF, a scene, things that push on it, and sensors.
+
+The world produces only what a real robot's sensors give (t, q, dq, applied tau, with
+optional quantization and noise) and keeps the ground truth (true external joint torque,
+contact forces and points) beside it, for scoring only.
+
+Things that act on the robot are *agents*: each adds its bodies to the MuJoCo spec before
+compilation, binds to the compiled model, acts at every physics step and reports its
+ground truth at every sample. PointForce and HangingMass live here; hands in
+``vfsensor.sim.hands``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering (Mesa llvmpipe)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from vfsensor._checks import vector  # noqa: E402
+from vfsensor.errors import InputError  # noqa: E402
+from vfsensor.model import RobotModel  # noqa: E402
+from vfsensor.progress import bar  # noqa: E402
+
+Array = NDArray[np.float64]
+# Geoms collide by these bits: robot links touch pushing bodies, never each other or the floor.
+ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 0
+PUSHER_CONTYPE, PUSHER_CONAFFINITY = 0, 1
+KINECT_POSITION = (2.8, 0.0, 1.6)  # [m] the paper's Kinect: 2.8 m behind the robot, 1.6 m up
+KINECT_TARGET = (-0.3, 0.0, 0.45)
+
+
+class Agent(Protocol):
+    """Something in the world that acts on the robot."""
+
+    def build(self, spec: mujoco.MjSpec, world: World) -> None:
+        """Add bodies, geoms and equalities to the spec before it compiles."""
+
+    def bind(self, world: World) -> None:
+        """Look up ids in the compiled model; called after every reset, robot placed."""
+
+    def apply(self, world: World) -> None:
+        """Act before each physics step (the world zeroed qfrc_applied just before)."""
+
+    def truth(self, world: World) -> dict[str, float]:
+        """Ground-truth values at the current sample, e.g. {"f1_x": ...}."""
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """What a real arm's sensors add to the signals.
+
+    Attributes:
+        encoder_resolution: joint position quantum [rad] (0: ideal encoders).
+        velocity_std: white noise on the measured joint velocity [rad/s].
+        torque_std: white noise on the measured applied torque [Nm].
+        seed: random seed.
+    """
+
+    encoder_resolution: float = 0.0
+    velocity_std: float = 0.0
+    torque_std: float = 0.0
+    seed: int = 0
+
+    @classmethod
+    def realistic(cls, seed: int = 0) -> SensorNoise:
+        """Figures of a torque-controlled lightweight arm: 20-bit encoders, 0.02 Nm noise."""
+        return cls(encoder_resolution=2 * np.pi / 2**20, velocity_std=1e-3, torque_std=0.02, seed=seed)
+
+
+def look_at(position: Sequence[float], target: Sequence[float]) -> Array:
+    """MuJoCo camera ``xyaxes`` (6,) for a camera at ``position`` looking at ``target``."""
+    forward = np.asarray(target, float) - np.asarray(position, float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return np.concatenate([right, np.cross(right, forward)])
+
+
+class World:
+    """The robot in a MuJoCo scene, sampled like a real controller at ``dt``.
+
+    Args:
+        robot: bundled name, URDF path or RobotModel: the true robot.
+        agents: things that act on the robot (PointForce, HangingMass, Hand, ...).
+        dt: sample period of the joint signals [s].
+        substeps: physics steps per sample (RK4 integration).
+        noise: sensor imperfections of the recorded signals.
+    """
+
+    def __init__(self, robot: str | RobotModel = "lwr4", agents: Sequence[Agent] = (),
+                 dt: float = 1e-3, substeps: int = 4, noise: SensorNoise | None = None) -> None:
+        self.robot = RobotModel.load(robot)
+        self.n = self.robot.n
+        if not dt > 0 or substeps < 1:
+            raise InputError(f"dt must be > 0 and substeps >= 1, got dt={dt}, substeps={substeps}")
+        self.dt, self.substeps = float(dt), int(substeps)
+        self.agents = list(agents)
+        self.noise = noise or SensorNoise()
+        spec = mujoco.MjSpec.from_file(str(self.robot.urdf_path))
+        self._scene(spec)
+        for agent in self.agents:
+            agent.build(spec, self)
+        self.spec = spec
+        self.model = spec.compile()
+        self.model.opt.timestep = self.dt / self.substeps
+        self.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        self.data = mujoco.MjData(self.model)
+        self.link_body = [0] + [self.model.body(name).id for name in self.robot.link_names[1:]]
+        self.reset(np.zeros(self.n))
+
+    def _scene(self, spec: mujoco.MjSpec) -> None:
+        for geom in spec.geoms:  # the robot's own collision shapes
+            geom.contype, geom.conaffinity = ROBOT_CONTYPE, ROBOT_CONAFFINITY
+        for i in range(self.n):
+            spec.add_actuator(name=f"motor{i + 1}", target=self.robot.joint_names[i],
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT, ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                              ctrlrange=[-self.robot.effort_limit[i], self.robot.effort_limit[i]])
+        world = spec.worldbody
+        world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
+                       rgba=[0.45, 0.45, 0.5, 1], contype=0, conaffinity=0)
+        world.add_light(pos=[0.5, 0.5, 3.0], dir=[0, 0, -1])
+        world.add_camera(name="kinect", pos=list(KINECT_POSITION), fovy=45.6,
+                         quat=camera_quat(look_at(KINECT_POSITION, KINECT_TARGET)))
+
+    # -- state -------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    @property
+    def q(self) -> Array:
+        """True joint positions [rad], (n,)."""
+        return np.array(self.data.qpos[: self.n])
+
+    @property
+    def dq(self) -> Array:
+        """True joint velocities [rad/s], (n,)."""
+        return np.array(self.data.qvel[: self.n])
+
+    def reset(self, q0: Any, dq0: Any = None) -> None:
+        """Put the robot at q0 [rad] moving at dq0 [rad/s] (default rest), time 0."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[: self.n] = self.robot.check_q(q0, "q0")
+        self.data.qvel[: self.n] = np.zeros(self.n) if dq0 is None else self.robot.check_q(dq0, "dq0")
+        self._rng = np.random.default_rng(self.noise.seed)
+        mujoco.mj_forward(self.model, self.data)
+        for agent in self.agents:
+            agent.bind(self)
+        mujoco.mj_forward(self.model, self.data)
+        self.tau = np.zeros(self.n)
+
+    def link_pose(self, link: int) -> tuple[Array, Array]:
+        """True rotation (3, 3) and origin (3,) of link i (0 = base) in the base frame."""
+        body = self.link_body[link]
+        return np.array(self.data.xmat[body]).reshape(3, 3), np.array(self.data.xpos[body])
+
+    def bias(self) -> Array:
+        """The robot's own C(q, dq) dq + g(q) [Nm], as its internal controller knows it."""
+        return np.array(self.data.qfrc_bias[: self.n])
+
+    def mass_matrix(self) -> Array:
+        """The robot's M(q) [kg m^2], (n, n), at the current state."""
+        full = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, full)
+        return full[: self.n, : self.n]
+
+    def external_torque(self) -> Array:
+        """Ground truth: the joint torque [Nm] (n,) of everything but the drives and limits."""
+        force = np.where(self.data.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT, 0.0,
+                         self.data.efc_force)
+        out = np.zeros(self.model.nv)
+        if len(force):
+            mujoco.mj_mulJacTVec(self.model, self.data, out, force)
+        return out[: self.n] + self.data.qfrc_applied[: self.n]
+
+    # -- stepping ----------------------------------------------------------------------
+    def step(self, tau: Any) -> None:
+        """Hold the drive torques ``tau`` [Nm] (clipped to the limits) for one sample period."""
+        tau = vector(tau, self.n, "tau")
+        self.data.ctrl[: self.n] = tau
+        self.tau = np.clip(tau, -self.robot.effort_limit, self.robot.effort_limit)
+        for _ in range(self.substeps):
+            self.data.qfrc_applied[:] = 0.0
+            for agent in self.agents:
+                agent.apply(self)
+            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)  # constraint forces at the new sample
+
+    def measure(self) -> tuple[Array, Array, Array]:
+        """What the sensors report now: q [rad], dq [rad/s], applied tau [Nm]."""
+        nz, q, dq, tau = self.noise, self.q, self.dq, self.tau.copy()
+        if nz.encoder_resolution > 0:
+            q = np.round(q / nz.encoder_resolution) * nz.encoder_resolution
+        if nz.velocity_std > 0:
+            dq = dq + self._rng.normal(0.0, nz.velocity_std, self.n)
+        if nz.torque_std > 0:
+            tau = tau + self._rng.normal(0.0, nz.torque_std, self.n)
+        return q, dq, tau
+
+    def run(self, duration: float, controller: Controller, progress: bool = False,
+            on_sample: Callable[[World], None] | None = None) -> Recording:
+        """Run the closed loop for ``duration`` [s] and record every sample.
+
+        At each sample the controller sees the true state and returns drive torques, held
+        until the next sample; the recording holds what the sensors gave, plus the truth.
+        """
+        steps = int(round(duration / self.dt))
+        rec = Recording(self.n)
+        tau = controller(self)
+        for _ in bar(range(steps + 1), "simulate", progress):
+            self.tau = np.clip(tau, -self.robot.effort_limit, self.robot.effort_limit)
+            rec.add(self)
+            if on_sample is not None:
+                on_sample(self)
+            if len(rec.t) > steps:
+                break
+            self.step(tau)
+            tau = controller(self)
+        return rec
+
+
+def camera_quat(xyaxes: Array) -> list[float]:
+    """MuJoCo quaternion (w, x, y, z) of a camera frame given by its x and y axes (6,)."""
+    x, y = xyaxes[:3], xyaxes[3:]
+    quat = Rotation.from_matrix(np.column_stack([x, y, np.cross(x, y)])).as_quat()
+    return [quat[3], quat[0], quat[1], quat[2]]
+
+
+Controller = Callable[[World], Array]
+
+
+@dataclass
+class Recording:
+    """Sampled signals of a run: what sensors gave, and the ground truth beside.
+
+    Attributes:
+        t: sample times [s]; q, dq, tau: measured (N, n); tau_ext: true external torque (N, n).
+        truth: agents' ground-truth columns, each (N,).
+    """
+
+    n: int
+    t: list[float] = field(default_factory=list)
+    q: list[Array] = field(default_factory=list)
+    dq: list[Array] = field(default_factory=list)
+    tau: list[Array] = field(default_factory=list)
+    tau_ext: list[Array] = field(default_factory=list)
+    truth: dict[str, list[float]] = field(default_factory=dict)
+
+    def add(self, world: World) -> None:
+        """Append the world's current sample."""
+        q, dq, tau = world.measure()
+        self.t.append(world.t)
+        self.q.append(q)
+        self.dq.append(dq)
+        self.tau.append(tau)
+        self.tau_ext.append(world.external_torque())
+        for agent in world.agents:
+            for key, value in agent.truth(world).items():
+                self.truth.setdefault(key, []).append(value)
+
+    def columns(self) -> dict[str, Array]:
+        """Everything as named columns: t, q1.., dq1.., tau1.., tau_ext1.., truth..."""
+        cols: dict[str, Array] = {"t": np.array(self.t)}
+        for name, rows in (("q", self.q), ("dq", self.dq), ("tau", self.tau), ("tau_ext", self.tau_ext)):
+            arr = np.array(rows)
+            for j in range(self.n):
+                cols[f"{name}{j + 1}"] = arr[:, j]
+        cols.update({k: np.array(v) for k, v in self.truth.items()})
+        return cols
+
+    def array(self, name: str) -> Array:
+        """One signal as an array: "t" (N,), "q"/"dq"/"tau"/"tau_ext" (N, n), or a truth column."""
+        if name in ("q", "dq", "tau", "tau_ext"):
+            return np.array(getattr(self, name))
+        return np.array(self.t if name == "t" else self.truth[name])
+
+
+# -- agents ------------------------------------------------------------------------------
+class PointForce:
+    """A force [N] applied at a point fixed to a link.
+
+    Args:
+        link: link index (1-based) or name.
+        point: the point [m] in base-frame coordinates at reset; it moves with the link.
+        force: constant (3,) force [N] in the base frame, or a function of time returning it.
+        start, end: the force acts for start <= t < end [s].
+        label: prefix of the truth columns (``{label}_x`` .. and ``{label}_px`` ..).
+    """
+
+    def __init__(self, link: int | str, point: Any, force: Any, start: float = 0.0,
+                 end: float = np.inf, label: str = "f1") -> None:
+        self._link, self.point = link, vector(point, 3, "point")
+        self.force_fn: Callable[[float], Any] = force if callable(force) else (lambda t, f=vector(force, 3, "force"): f)
+        self.start, self.end, self.label = start, end, label
+
+    def build(self, spec: mujoco.MjSpec, world: World) -> None:
+        self.link = world.robot.link_index(self._link)
+
+    def bind(self, world: World) -> None:
+        R, p = world.link_pose(self.link)
+        self.local = R.T @ (self.point - p)
+
+    def world_point(self, world: World) -> Array:
+        """The point's current base-frame position [m]."""
+        R, p = world.link_pose(self.link)
+        return R @ self.local + p
+
+    def force(self, t: float) -> Array:
+        """The force [N] acting at time t [s]."""
+        return np.asarray(self.force_fn(t), float) if self.start <= t < self.end else np.zeros(3)
+
+    def apply(self, world: World) -> None:
+        f = self.force(world.t)
+        if np.any(f):
+            mujoco.mj_applyFT(world.model, world.data, f, np.zeros(3), self.world_point(world),
+                              world.link_body[self.link], world.data.qfrc_applied)
+
+    def truth(self, world: World) -> dict[str, float]:
+        f, p = self.force(world.t), self.world_point(world)
+        return {f"{self.label}_{a}": float(v) for a, v in zip("xyz", f)} | {
+            f"{self.label}_p{a}": float(v) for a, v in zip("xyz", p)}
+
+
+class HangingMass:
+    """A mass hung from a point of a link, as in the paper's validation (Sect. V-A).
+
+    A free body tied to the link point by a ball-joint-like equality: at rest it pulls with
+    exactly m g, a pure force. Before ``start`` it floats (gravity compensated, untied).
+
+    Args:
+        link: link index (1-based) or name; point: base-frame point [m] at reset;
+        mass: [kg]; start: time [s] the mass is hung; label: truth column prefix.
+    """
+
+    def __init__(self, link: int | str, point: Any, mass: float, start: float = 0.0,
+                 label: str = "f1") -> None:
+        if not mass > 0:
+            raise InputError(f"hanging mass must be > 0 kg, got {mass}")
+        self._link, self.point, self.mass, self.start, self.label = link, vector(point, 3, "point"), mass, start, label
+
+    def build(self, spec: mujoco.MjSpec, world: World) -> None:
+        self.link = world.robot.link_index(self._link)
+        name = f"{self.label}_mass"
+        body = spec.worldbody.add_body(name=name, pos=list(self.point), mass=self.mass,
+                                       inertia=[1e-2, 1e-2, 1e-2], gravcomp=1.0)
+        body.add_freejoint(name=f"{name}_free").damping = [2.0, 0.0, 0.0]  # settles the swing
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.03, 0, 0], contype=0, conaffinity=0,
+                      rgba=[0.2, 0.2, 0.8, 1], mass=0.0, density=0.0)
+        spec.add_equality(name=f"{name}_tie", type=mujoco.mjtEq.mjEQ_CONNECT, name1=name,
+                          name2=world.robot.link_names[self.link], objtype=mujoco.mjtObj.mjOBJ_BODY,
+                          active=False, data=[0.0] * 12)
+
+    def bind(self, world: World) -> None:
+        m, d = world.model, world.data
+        self.body = m.body(f"{self.label}_mass").id
+        self.eq = m.equality(f"{self.label}_mass_tie").id
+        R, p = world.link_pose(self.link)
+        self.local = R.T @ (self.point - p)
+        m.eq_data[self.eq, 3:6] = self.local
+        adr = m.jnt_qposadr[m.body_jntadr[self.body]]
+        d.qpos[adr: adr + 7] = [*self.point, 1, 0, 0, 0]
+        self._hung = False
+        m.body_gravcomp[self.body] = 1.0
+        d.eq_active[self.eq] = 0
+
+    def apply(self, world: World) -> None:
+        if not self._hung and world.t >= self.start:
+            self._hung = True
+            world.model.body_gravcomp[self.body] = 0.0
+            world.data.eq_active[self.eq] = 1
+
+    def truth(self, world: World) -> dict[str, float]:
+        f = self.mass * np.asarray(world.model.opt.gravity) if self._hung else np.zeros(3)
+        R, p = world.link_pose(self.link)
+        return {f"{self.label}_{a}": float(v) for a, v in zip("xyz", f)} | {
+            f"{self.label}_p{a}": float(v) for a, v in zip("xyz", R @ self.local + p)}
