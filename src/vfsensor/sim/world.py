@@ -19,15 +19,15 @@ from typing import Any, Protocol
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering (Mesa llvmpipe)
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-from scipy.spatial.transform import Rotation  # noqa: E402
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
-from vfsensor._checks import vector  # noqa: E402
-from vfsensor.errors import InputError  # noqa: E402
-from vfsensor.model import RobotModel  # noqa: E402
-from vfsensor.progress import bar  # noqa: E402
+from vfsensor._checks import vector
+from vfsensor.errors import InputError
+from vfsensor.model import RobotModel
+from vfsensor.progress import bar
 
 Array = NDArray[np.float64]
 # Geoms collide by these bits: robot links touch pushing bodies, never each other or the floor.
@@ -299,7 +299,11 @@ class PointForce:
     def __init__(self, link: int | str, point: Any, force: Any, start: float = 0.0,
                  end: float = np.inf, label: str = "f1") -> None:
         self._link, self.point = link, vector(point, 3, "point")
-        self.force_fn: Callable[[float], Any] = force if callable(force) else (lambda t, f=vector(force, 3, "force"): f)
+        if callable(force):
+            self.force_fn: Callable[[float], Any] = force
+        else:
+            constant = vector(force, 3, "force")
+            self.force_fn = lambda t: constant
         self.start, self.end, self.label = start, end, label
 
     def build(self, spec: mujoco.MjSpec, world: World) -> None:
