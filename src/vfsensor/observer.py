@@ -69,6 +69,7 @@ class MomentumObserver:
         self._q: Array | None = None
         self._p: Array = np.zeros(self.robot.n)
         self._beta: Array = np.zeros(self.robot.n)
+        self._applied: Array = np.zeros(self.robot.n)
 
     def update(self, t: float, q: Any, tau: Any, dq: Any = None) -> Array:
         """Feed one sample and return the residual r (n,) [Nm].
@@ -76,7 +77,7 @@ class MomentumObserver:
         Args:
             t: time stamp [s], strictly increasing.
             q: (n,) joint positions [rad].
-            tau: (n,) joint torques applied by the drives [Nm].
+            tau: (n,) joint torques applied by the drives [Nm], held until the next sample.
             dq: (n,) measured joint velocities [rad/s]; None derives them from q
                 by a backward difference (the observer then starts at the second sample).
         """
@@ -94,15 +95,17 @@ class MomentumObserver:
             dq = (q - self._q) / (t - self._t)
         state = robot.update(q, dq)
         applied = tau if self.friction is None else tau - self.friction.torque(state.dq)
-        beta = applied + state.coriolis_t_dq - state.gravity
+        beta = state.coriolis_t_dq - state.gravity
         p = state.momentum
         if self.state is not None and self._t is not None:
             dt = t - self._t
-            # Momentum balance over the step: its mean rate is the held filter input.
-            u = (p - self._p) / dt - 0.5 * (beta + self._beta)
+            # Momentum balance over the step, whose mean rate is the held filter input: the
+            # drive torque was held since the last sample, the model terms vary smoothly.
+            u = (p - self._p) / dt - self._applied - 0.5 * (beta + self._beta)
             a = np.exp(-self.gain * dt)
             self.residual = a * self.residual + (1.0 - a) * u
         self._t, self._q, self._p, self._beta, self.state = float(t), q, p, beta, state
+        self._applied = applied
         return self.residual.copy()
 
     def run(self, t: Any, q: Any, tau: Any, dq: Any = None, progress: bool = False) -> Array:

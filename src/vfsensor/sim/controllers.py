@@ -20,22 +20,31 @@ Trajectory = Callable[[float], tuple[Array, Array, Array]]
 
 
 class JointTracker:
-    """Computed-torque joint tracking: tau = M (ddq_d + Kd de + Kp e) + C dq + g.
+    """Computed-torque joint tracking with integral action, as a stiff industrial servo:
+    tau = M (ddq_d + Kd de + Kp e + Ki int e) + C dq + g, all three poles at -w, so a
+    constant external load leaves no steady-state deflection.
 
     Args:
         trajectory: t [s] -> (q_d [rad], dq_d [rad/s], ddq_d [rad/s^2]), each (n,).
-        natural_frequency: closed-loop bandwidth [rad/s] of every joint.
-        damping_ratio: closed-loop damping ratio.
+        natural_frequency: w [rad/s], the closed-loop bandwidth of every joint.
     """
 
-    def __init__(self, trajectory: Trajectory, natural_frequency: float = 30.0,
-                 damping_ratio: float = 1.0) -> None:
+    def __init__(self, trajectory: Trajectory, natural_frequency: float = 60.0) -> None:
         self.trajectory = trajectory
-        self.kp, self.kd = natural_frequency**2, 2 * damping_ratio * natural_frequency
+        w = natural_frequency
+        self.kd, self.kp, self.ki = 3 * w, 3 * w * w, w**3
+        self._integral: Array | None = None
+        self._last: float | None = None
 
     def __call__(self, world: World) -> Array:
         q_d, dq_d, ddq_d = self.trajectory(world.t)
-        acc = ddq_d + self.kd * (dq_d - world.dq) + self.kp * (q_d - world.q)
+        error = q_d - world.q
+        if self._integral is None or self._last is None:
+            self._integral = np.zeros_like(error)
+        else:
+            self._integral = self._integral + error * (world.t - self._last)
+        self._last = world.t
+        acc = ddq_d + self.kd * (dq_d - world.dq) + self.kp * error + self.ki * self._integral
         return world.mass_matrix() @ acc + world.bias()
 
 

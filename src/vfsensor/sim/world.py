@@ -117,6 +117,7 @@ class World:
         self.reset(np.zeros(self.n))
 
     def _scene(self, spec: mujoco.MjSpec) -> None:
+        spec.compiler.discardvisual = False  # keep non-colliding scene geoms (the URDF's visuals are gone)
         for geom in spec.geoms:  # the robot's own collision shapes
             geom.contype, geom.conaffinity = ROBOT_CONTYPE, ROBOT_CONAFFINITY
         for i in range(self.n):
@@ -157,6 +158,7 @@ class World:
             agent.bind(self)
         mujoco.mj_forward(self.model, self.data)
         self.tau = np.zeros(self.n)
+        self._tau_ext = np.zeros(self.n)
 
     def link_pose(self, link: int) -> tuple[Array, Array]:
         """True rotation (3, 3) and origin (3,) of link i (0 = base) in the base frame."""
@@ -174,7 +176,11 @@ class World:
         return full[: self.n, : self.n]
 
     def external_torque(self) -> Array:
-        """Ground truth: the joint torque [Nm] (n,) of everything but the drives and limits."""
+        """Ground truth: the mean joint torque [Nm] (n,) of everything but the drives and joint
+        limits over the last sample period (what a held-input filter of it should follow)."""
+        return self._tau_ext.copy()
+
+    def _instant_external_torque(self) -> Array:
         force = np.where(self.data.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT, 0.0,
                          self.data.efc_force)
         out = np.zeros(self.model.nv)
@@ -188,12 +194,15 @@ class World:
         tau = vector(tau, self.n, "tau")
         self.data.ctrl[: self.n] = tau
         self.tau = np.clip(tau, -self.robot.effort_limit, self.robot.effort_limit)
+        total = np.zeros(self.n)
         for _ in range(self.substeps):
             self.data.qfrc_applied[:] = 0.0
             for agent in self.agents:
                 agent.apply(self)
             mujoco.mj_step(self.model, self.data)
-        mujoco.mj_forward(self.model, self.data)  # constraint forces at the new sample
+            total += self._instant_external_torque()
+        self._tau_ext = total / self.substeps
+        mujoco.mj_forward(self.model, self.data)
 
     def measure(self) -> tuple[Array, Array, Array]:
         """What the sensors report now: q [rad], dq [rad/s], applied tau [Nm]."""
@@ -354,9 +363,12 @@ class HangingMass:
     def build(self, spec: mujoco.MjSpec, world: World) -> None:
         self.link = world.robot.link_index(self._link)
         name = f"{self.label}_mass"
+        # a point mass: three slide joints, no rotation for the tie to excite
         body = spec.worldbody.add_body(name=name, pos=list(self.point), mass=self.mass,
-                                       inertia=[1e-2, 1e-2, 1e-2], gravcomp=1.0)
-        body.add_freejoint(name=f"{name}_free").damping = [2.0, 0.0, 0.0]  # settles the swing
+                                       inertia=[1e-3, 1e-3, 1e-3], gravcomp=1.0, explicitinertial=True)
+        for axis in np.eye(3):
+            body.add_joint(name=f"{name}_slide{len(body.joints)}", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                           axis=list(axis), damping=[2.0, 0.0, 0.0])
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.03, 0, 0], contype=0, conaffinity=0,
                       rgba=[0.2, 0.2, 0.8, 1], mass=0.0, density=0.0)
         spec.add_equality(name=f"{name}_tie", type=mujoco.mjtEq.mjEQ_CONNECT, name1=name,
@@ -371,7 +383,8 @@ class HangingMass:
         self.local = R.T @ (self.point - p)
         m.eq_data[self.eq, 3:6] = self.local
         adr = m.jnt_qposadr[m.body_jntadr[self.body]]
-        d.qpos[adr: adr + 7] = [*self.point, 1, 0, 0, 0]
+        d.qpos[adr: adr + 3] = 0.0  # slide joints measure from the body's build position
+        self._origin = self.point
         self._hung = False
         m.body_gravcomp[self.body] = 1.0
         d.eq_active[self.eq] = 0

@@ -1,0 +1,114 @@
+"""The model update against finite differences and the LWR facts of lwr4.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from vfsensor.errors import InputError, ModelError, UnknownLinkError
+from vfsensor.model import RobotModel
+
+
+def random_states(robot: RobotModel, count: int = 20, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = rng.uniform(0.8 * robot.lower, 0.8 * robot.upper)
+        yield q, rng.uniform(-1.5, 1.5, robot.n)
+
+
+def test_coriolis_transpose_matches_dM_dt_identity(robot: RobotModel) -> None:
+    # dM/dt = C + C^T, so C^T dq = (dM/dt) dq - C dq; dM/dt by central differences along dq,
+    # C dq from Pinocchio's recursive Newton-Euler (an independent algorithm).
+    h = 1e-6
+    for q, dq in random_states(robot):
+        state = robot.update(q, dq)
+        dM = (robot.mass_matrix(q + h * dq) - robot.mass_matrix(q - h * dq)) / (2 * h)
+        c_dq = pin.rnea(robot.pin, robot.pin.createData(), q, dq, np.zeros(robot.n)) - robot.gravity(q)
+        np.testing.assert_allclose(state.coriolis_t_dq, dM @ dq - c_dq, atol=1e-6)
+
+
+def test_point_jacobians_match_finite_differences(robot: RobotModel) -> None:
+    rng = np.random.default_rng(1)
+    h = 1e-7
+    for q, _ in random_states(robot, seed=2):
+        link = int(rng.integers(1, robot.n + 1))
+        local = rng.uniform(-0.1, 0.1, 3)
+        state = robot.update(q, np.zeros(robot.n))
+        point = state.to_world(link, local)
+        J = state.contact_jacobian(link, point, part="full")
+        R0, _ = robot.link_placements(q)
+        for j in range(robot.n):
+            step = np.zeros(robot.n)
+            step[j] = h
+            plus = robot.update(q + step, np.zeros(robot.n))
+            minus = robot.update(q - step, np.zeros(robot.n))
+            velocity = (plus.to_world(link, local) - minus.to_world(link, local)) / (2 * h)
+            dR = (plus.rotations[link] - minus.rotations[link]) / (2 * h) @ R0[link].T
+            omega = np.array([dR[2, 1], dR[0, 2], dR[1, 0]])
+            np.testing.assert_allclose(J[:3, j], velocity, atol=1e-6)
+            np.testing.assert_allclose(J[3:, j], omega, atol=1e-6)
+        np.testing.assert_array_equal(J[:, link:], 0.0)  # distal joints do not move the point
+        np.testing.assert_allclose(state.contact_jacobian(link, point), J[:3])
+
+
+def test_lwr4_kinematics_match_the_published_figures(lwr4: RobotModel) -> None:
+    flange = lwr4.pin.getFrameId("lwr_flange")
+    data = lwr4.pin.createData()
+    pin.framesForwardKinematics(lwr4.pin, data, np.zeros(7))
+    np.testing.assert_allclose(data.oMf[flange].translation, [0, 0, 1.178], atol=1e-12)
+    pin.framesForwardKinematics(lwr4.pin, data, np.array([0, 0.3, 0, 0, 0, 0, 0]))
+    np.testing.assert_allclose(data.oMf[flange].translation, [-0.2565, 0, 1.1392], atol=1e-4)
+    q = np.array([0, np.pi / 2, -np.pi / 2, -np.pi / 4, np.pi / 2, 0, np.pi / 4])
+    pin.framesForwardKinematics(lwr4.pin, data, q)
+    _, p = lwr4.link_placements(q)
+    np.testing.assert_allclose(p[4], [-0.4, 0, 0.31], atol=1e-9)  # elbow axis
+    np.testing.assert_allclose(p[6], [-0.6758, -0.2758, 0.31], atol=1e-4)  # wrist
+    np.testing.assert_allclose(data.oMf[flange].translation, [-0.7309, -0.3309, 0.31], atol=1e-4)
+    assert 14 <= sum(lwr4.pin.inertias[j].mass for j in range(8)) + 2 <= 18
+    np.testing.assert_allclose(np.rad2deg(lwr4.upper), [170, 120, 170, 120, 170, 120, 170])
+    np.testing.assert_allclose(lwr4.effort_limit, [176, 176, 100, 100, 100, 38, 38])
+
+
+def test_inertias_are_physical(robot: RobotModel) -> None:
+    for j in range(1, robot.n + 1):
+        inertia = robot.pin.inertias[j]
+        eig = np.linalg.eigvalsh(inertia.inertia)
+        assert inertia.mass > 0 and np.all(eig > 0)
+        assert eig[0] + eig[1] >= eig[2] - 1e-12  # triangle inequality
+
+
+def test_links_by_index_or_name(lwr4: RobotModel) -> None:
+    assert lwr4.link_index(4) == 4
+    assert lwr4.link_index("lwr_link_7") == 7
+    assert lwr4.link_index("3") == 3
+    for bad in (0, 8, "hand", 2.5, True):
+        with pytest.raises(UnknownLinkError, match="valid links are 1..7"):
+            lwr4.link_index(bad)  # type: ignore[arg-type]
+
+
+def test_bad_models_and_states(tmp_path, lwr4: RobotModel) -> None:
+    with pytest.raises(ModelError, match="bundled robots are lwr4, planar3r"):
+        RobotModel("ur5")
+    with pytest.raises(ModelError, match="not found"):
+        RobotModel(tmp_path / "none.urdf")
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot name='x'><link name='a'></robot>")
+    with pytest.raises(ModelError, match="cannot load URDF"):
+        RobotModel(broken)
+    with pytest.raises(InputError, match=r"shape \(7,\)"):
+        lwr4.update(np.zeros(6), np.zeros(7))
+    with pytest.raises(InputError, match="NaN"):
+        lwr4.update(np.full(7, np.nan), np.zeros(7))
+
+
+def test_payload_and_perturbation_change_the_dynamics(lwr4: RobotModel) -> None:
+    q = np.array([0, 1.0, 0, -1.0, 0, 0.5, 0])
+    loaded = RobotModel("lwr4", payload=(2.0, [0, 0, 0.1]))
+    extra = loaded.gravity(q) - lwr4.gravity(q)
+    state = lwr4.update(q, np.zeros(7))
+    point = state.to_world(7, [0, 0, 0.1])
+    np.testing.assert_allclose(extra, -state.contact_jacobian(7, point).T @ [0, 0, -2.0 * 9.81], atol=1e-9)
+    other = lwr4.perturbed(seed=3)
+    assert not np.allclose(other.gravity(q), lwr4.gravity(q))
+    np.testing.assert_allclose(RobotModel("lwr4").gravity(q), lwr4.gravity(q))  # original untouched

@@ -1,0 +1,126 @@
+"""The momentum observer against MuJoCo's true external torque."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from vfsensor.errors import InputError
+from vfsensor.model import RobotModel
+from vfsensor.observer import JointFriction, MomentumObserver
+from vfsensor.sim.controllers import JointTracker, hold, sinusoids
+from vfsensor.sim.scenarios import (
+    MOTION_AMPLITUDE,
+    MOTION_FREQUENCY,
+    MOTION_PHASE,
+    MOTION_Q0,
+    PUSH_START,
+    free_motion,
+    push_link4,
+)
+from vfsensor.sim.world import HangingMass, World
+
+
+@pytest.fixture(scope="module")
+def push():
+    return push_link4(3.0)
+
+
+def first_order(t: np.ndarray, u: np.ndarray, gain: float) -> np.ndarray:
+    """dr/dt = K (u - r) for u held over each sample: the ideal residual."""
+    out = np.zeros_like(u)
+    for k in range(1, len(t)):
+        a = np.exp(-gain * (t[k] - t[k - 1]))
+        out[k] = a * out[k - 1] + (1 - a) * u[k]
+    return out
+
+
+def residual(rec, gain: float, **kw) -> np.ndarray:
+    return MomentumObserver("lwr4", gain, **kw).run(rec.array("t"), rec.array("q"), rec.array("tau"),
+                                                  rec.array("dq"))
+
+
+@pytest.mark.parametrize(("gain", "rms_bound"), [(50, 0.05), (200, 0.02), (1000, 0.02)])
+def test_residual_follows_the_true_external_torque(push, gain: float, rms_bound: float) -> None:
+    t, tau_ext = push.array("t"), push.array("tau_ext")
+    assert np.abs(push.array("dq")).max() > 0.9  # the robot really moves at about 1 rad/s
+    r = residual(push, gain)
+    scale = np.linalg.norm(tau_ext[t > PUSH_START], axis=1).mean()
+    ideal = first_order(t, tau_ext, gain)
+    assert np.abs(r - ideal).max() < 0.02 * scale
+    settled = t >= PUSH_START + 0.3
+    rms = np.sqrt(np.mean(np.sum((r[settled] - tau_ext[settled]) ** 2, axis=1)))
+    assert rms < rms_bound * np.sqrt(np.mean(np.sum(tau_ext[settled] ** 2, axis=1)))
+
+
+def test_no_contact_no_residual() -> None:
+    rec = free_motion(3.0)
+    assert np.abs(residual(rec, 50)).max() < 0.1
+    derived = MomentumObserver("lwr4", 50).run(rec.array("t"), rec.array("q"), rec.array("tau"))
+    assert np.abs(derived).max() < 0.1  # encoder positions only
+
+
+def test_stable_for_any_gain(push) -> None:
+    dt = 1e-3
+    for gain in (2.5 / dt, 50 / dt):  # naive Euler diverges for K dt > 2
+        r = residual(push, gain)
+        assert np.all(np.isfinite(r))
+        np.testing.assert_allclose(r[-1], push.array("tau_ext")[-1], atol=0.05)
+
+
+def test_per_joint_gains_and_reset(push) -> None:
+    gains = np.array([20, 40, 60, 80, 100, 120, 140.0])
+    observer = MomentumObserver("lwr4", gains)
+    t, q, tau, dq = (push.array(k) for k in ("t", "q", "tau", "dq"))
+    for k in range(1500):
+        observer.update(t[k], q[k], tau[k], dq[k])
+    onset = int(np.searchsorted(t, PUSH_START))
+    # after 0.5 s of contact, the slow joints lag more: per-joint exponential response
+    lag = np.abs(observer.residual - push.array("tau_ext")[1499]) / np.abs(push.array("tau_ext")[1499]).clip(1e-3)
+    assert lag[0] >= lag[-1] or np.abs(push.array("tau_ext")[1499][0]) < 1e-3
+    observer.reset()
+    np.testing.assert_array_equal(observer.residual, 0.0)
+    observer.update(t[onset + 100], q[onset + 100], tau[onset + 100], dq[onset + 100])
+    np.testing.assert_array_equal(observer.residual, 0.0)  # starts again from the current momentum
+
+
+def test_friction_model_removes_joint_friction() -> None:
+    viscous = np.array([0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.2])
+    world = World("lwr4")
+    world.model.dof_damping[:7] = viscous  # the real arm has viscous joint friction
+    trajectory = sinusoids(MOTION_Q0, MOTION_AMPLITUDE, MOTION_FREQUENCY, MOTION_PHASE)
+    world.reset(*trajectory(0.0)[:2])
+    rec = world.run(2.0, JointTracker(trajectory))
+    plain = residual(rec, 100)
+    modelled = residual(rec, 100, friction=JointFriction(viscous=viscous))
+    assert np.abs(plain).max() > 0.2  # friction looks like an external torque
+    assert np.abs(modelled).max() < 0.02
+
+
+def test_payload_model_removes_a_known_load() -> None:
+    q = np.array([0, np.pi / 2, -np.pi / 2, -np.pi / 4, np.pi / 2, 0, np.pi / 4])
+    robot = RobotModel("lwr4")
+    point = robot.update(q, np.zeros(7)).to_world(7, [0, 0, 0.078])
+    world = World("lwr4", agents=[HangingMass(7, point, 1.5, start=0.0)])
+    world.reset(q)
+    rec = world.run(3.0, JointTracker(hold(q)))
+    plain = residual(rec, 50)
+    loaded = MomentumObserver(RobotModel("lwr4", payload=(1.5, [0, 0, 0.078])), 50).run(
+        rec.array("t"), rec.array("q"), rec.array("tau"), rec.array("dq"))
+    assert np.abs(plain[-1]).max() > 5.0
+    assert np.abs(loaded[-1]).max() < 0.05 * np.abs(plain[-1]).max()
+    assert world.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number == 0
+
+
+def test_bad_samples_are_refused() -> None:
+    observer = MomentumObserver("lwr4", 50)
+    observer.update(0.0, np.zeros(7), np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError, match="increase strictly"):
+        observer.update(0.0, np.zeros(7), np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError, match="NaN"):
+        observer.update(0.001, np.zeros(7), np.full(7, np.nan), np.zeros(7))
+    with pytest.raises(InputError, match=r"shape \(7,\)"):
+        observer.update(0.001, np.zeros(6), np.zeros(7))
+    with pytest.raises(InputError, match="> 0"):
+        MomentumObserver("lwr4", -1.0)
