@@ -83,7 +83,7 @@ def test_links_by_index_or_name(lwr4: RobotModel) -> None:
     assert lwr4.link_index("lwr_link_7") == 7
     assert lwr4.link_index("3") == 3
     for bad in (0, 8, "hand", 2.5, True):
-        with pytest.raises(UnknownLinkError, match="valid links are 1..7"):
+        with pytest.raises(UnknownLinkError, match=r"valid links are 1\.\.7"):
             lwr4.link_index(bad)  # type: ignore[arg-type]
 
 

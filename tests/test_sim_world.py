@@ -66,7 +66,7 @@ def test_hanging_mass_pulls_with_its_weight_at_its_point(lwr4: RobotModel) -> No
 def test_sensor_noise_is_what_was_asked() -> None:
     world = World("lwr4", noise=SensorNoise(encoder_resolution=1e-3, torque_std=0.5, seed=1))
     world.reset(PAPER_Q + 0.0004)
-    q, _, tau = world.measure()
+    q, _, _ = world.measure()
     np.testing.assert_allclose(q / 1e-3, np.round(q / 1e-3), atol=1e-9)
     np.testing.assert_allclose(q, PAPER_Q + 0.0004, atol=5e-4 + 1e-12)
     taus = np.array([world.measure()[2] for _ in range(2000)])
