@@ -1,0 +1,95 @@
+"""The simulate and residual commands, and their answers to bad input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vfsensor.cli import main
+from vfsensor.io.log import read_log, read_table, write_table
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("cli") / "push.csv"
+    assert main(["simulate", "push-link4", "--duration", "1.5", "--out", str(path)]) == 0
+    return path
+
+
+def test_simulate_then_residual_recovers_the_true_torque(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r.csv"
+    assert main(["residual", str(log), "--robot", "lwr4", "--gain", "200", "--out", str(out)]) == 0
+    r, truth = read_table(out), read_log(log, 7)
+    assert list(r) == ["t"] + [f"r{j}" for j in range(1, 8)]
+    tau_ext = truth.extra_block("tau_ext")
+    assert tau_ext is not None
+    settled = truth.t > 1.3
+    error = np.column_stack([r[f"r{j}"] for j in range(1, 8)])[settled] - tau_ext[settled]
+    assert np.sqrt(np.mean(error**2)) < 0.02 * np.sqrt(np.mean(tau_ext[settled] ** 2))
+
+
+def test_residual_from_positions_only(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r.csv"
+    assert main(["residual", str(log), "--no-dq", "--gain", "50", "--out", str(out)]) == 0
+    assert np.isfinite(read_table(out)["r4"]).all()
+
+
+def corrupt(log: Path, tmp_path: Path, edit) -> Path:
+    cols = read_table(log)
+    edit(cols)
+    path = tmp_path / "bad.csv"
+    write_table(path, cols)
+    return path
+
+
+def drop_tau3(cols: dict) -> None:
+    del cols["tau3"]
+
+
+def nan_q2(cols: dict) -> None:
+    cols["q2"][10] = np.nan
+
+
+def time_back(cols: dict) -> None:
+    cols["t"][20] = cols["t"][5]
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (drop_tau3, "missing tau3"),
+    (nan_q2, "'q2' has missing, NaN"),
+    (time_back, "increase strictly"),
+])
+def test_bad_logs_get_one_clear_line(log: Path, tmp_path: Path, capsys, edit, message: str) -> None:
+    bad = corrupt(log, tmp_path, edit)
+    assert main(["residual", str(bad), "--out", str(tmp_path / "o.csv")]) == 1
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_wrong_joint_count_unknown_robot_and_malformed_urdf(log: Path, tmp_path: Path, capsys) -> None:
+    out = str(tmp_path / "o.csv")
+    assert main(["residual", str(log), "--robot", "planar3r", "--out", out]) == 1
+    assert "7 joint columns" in capsys.readouterr().err
+    assert main(["residual", str(log), "--robot", "ur5", "--out", out]) == 1
+    assert "bundled robots are lwr4, planar3r" in capsys.readouterr().err
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text("<robot name='r'><link name='a'/><joint name='j' type='revolute'>")
+    assert main(["residual", str(log), "--robot", str(urdf), "--out", out]) == 1
+    err = capsys.readouterr().err
+    assert "cannot load URDF" in err and len(err.strip().splitlines()) == 1
+    assert main(["residual", str(tmp_path / "none.csv"), "--out", out]) == 1
+    assert "cannot read" in capsys.readouterr().err
+    assert main(["simulate", "nowhere", "--out", out]) == 1
+    assert "valid scenarios are" in capsys.readouterr().err
+    assert main(["residual", str(log), "--gain", "fast", "--out", out]) == 1
+    assert "--gain must be numbers" in capsys.readouterr().err
+
+
+def test_installed_command_exits_non_zero_without_traceback(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "vfsensor", "residual", str(tmp_path / "x.csv"),
+                           "--out", str(tmp_path / "o.csv")], capture_output=True, text=True, check=False)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr and "cannot read" in proc.stderr
