@@ -1,0 +1,212 @@
+"""Contact detection, isolation and classification from the residual (Sect. III-A).
+
+* Detection: a contact starts when the (tared) residual exceeds its threshold, either in
+  norm (``mode="norm"``: |r| > r_t, the paper's test) or on any joint
+  (``mode="joint"``: |r_j| > r_t,j), continuously for ``min_duration``; it ends when the
+  residual falls below ``release_ratio`` times the threshold (hysteresis), so noise near
+  the threshold does not chatter.
+* Isolation: a force on link i moves only joints 1..i, so the most distal joint with a
+  significant residual (|r_j| > ``isolation_threshold``_j) is the first link that can be in
+  contact (the contact is on that link or a more distal one). It is held at its most
+  distal value over the contact event.
+* Classification: a first-order high-pass filter of the residual (cut-off
+  ``highpass_cutoff``) is excited only by hard and fast contacts. A contact whose
+  high-pass residual norm exceeds ``collision_threshold`` is a ``"collision"``, otherwise
+  an ``"intentional"`` touch; the collision class latches until the contact ends.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfsensor._checks import positive, vector
+from vfsensor.errors import InputError
+
+Array = NDArray[np.float64]
+KINDS = ("none", "intentional", "collision")
+MODES = ("norm", "joint")
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The detector's verdict at one tick.
+
+    Attributes:
+        contact: whether a contact is in progress.
+        link: 1-based first link that can be in contact (most distal joint with a
+            significant residual), None without contact.
+        kind: "none", "intentional" or "collision".
+        onset: time [s] the current contact started (the residual first crossed the
+            threshold), None without contact.
+    """
+
+    contact: bool
+    link: int | None
+    kind: str
+    onset: float | None
+
+
+NO_CONTACT = Detection(False, None, "none", None)
+
+
+class ContactDetector:
+    """Residual thresholding with hysteresis, link isolation and collision classification.
+
+    Args:
+        n: number of joints.
+        threshold: r_t [Nm]: the norm threshold (``mode="norm"``, scalar) or per-joint
+            thresholds (``mode="joint"``, scalar or (n,)). Default 1.0 Nm.
+        mode: "norm" (|r| > r_t) or "joint" (any |r_j| > r_t,j).
+        release_ratio: the contact ends when the residual falls below this fraction of the
+            threshold, in (0, 1]. Default 0.5.
+        min_duration: the threshold must be exceeded this long [s] before a contact is
+            declared (its onset is still the first crossing). Default 0.004 s.
+        highpass_cutoff: cut-off frequency [Hz] of the classification filter. Default 5 Hz.
+        collision_threshold: norm of the high-pass residual [Nm] above which a contact is
+            a collision. Default 4.0 Nm.
+        isolation_threshold: per-joint level [Nm] (scalar or (n,)) of a significant residual
+            for isolation. Default (None): automatic, the joint thresholds in ``"joint"``
+            mode, ``0.5 * threshold`` per joint in ``"norm"`` mode; after ``tare`` it
+            becomes per joint max(``isolation_sigma`` * the tared noise std,
+            ``isolation_floor``), since distal joints are far less noisy than proximal ones.
+        isolation_sigma: noise multiple of the automatic isolation level. Default 6.
+        isolation_floor: lowest automatic isolation level [Nm]. Default 0.05 Nm.
+    """
+
+    def __init__(self, n: int, threshold: float | np.ndarray = 1.0, mode: str = "norm",
+                 release_ratio: float = 0.5, min_duration: float = 0.004,
+                 highpass_cutoff: float = 5.0, collision_threshold: float = 4.0,
+                 isolation_threshold: float | np.ndarray | None = None,
+                 isolation_sigma: float = 6.0, isolation_floor: float = 0.05) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"number of joints n must be a positive integer, got {n!r}")
+        self.n = int(n)
+        if mode not in MODES:
+            raise InputError(f"detection mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.mode = mode
+        if mode == "norm":
+            if np.ndim(threshold) != 0:
+                raise InputError(f"mode 'norm' takes one threshold [Nm], got shape {np.shape(threshold)}")
+            self.threshold = positive(threshold, 1, "threshold")
+        else:
+            self.threshold = positive(threshold, self.n, "threshold")
+        if not (np.isfinite(release_ratio) and 0 < release_ratio <= 1):
+            raise InputError(f"release_ratio must be in (0, 1], got {release_ratio!r}")
+        if not (np.isfinite(min_duration) and min_duration >= 0):
+            raise InputError(f"min_duration must be >= 0 s, got {min_duration!r}")
+        self.release_ratio, self.min_duration = float(release_ratio), float(min_duration)
+        self.highpass_cutoff = float(positive(highpass_cutoff, 1, "highpass_cutoff [Hz]")[0])
+        self.collision_threshold = float(positive(collision_threshold, 1, "collision_threshold [Nm]")[0])
+        self._auto_isolation = isolation_threshold is None
+        if isolation_threshold is None:
+            isolation_threshold = self.threshold if mode == "joint" else 0.5 * float(self.threshold[0])
+        self.isolation_threshold = positive(isolation_threshold, self.n, "isolation_threshold")
+        self.isolation_sigma = float(positive(isolation_sigma, 1, "isolation_sigma")[0])
+        self.isolation_floor = float(positive(isolation_floor, 1, "isolation_floor [Nm]")[0])
+        self.bias = np.zeros(self.n)
+        self.noise_std = np.zeros(self.n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past (the tare bias is kept)."""
+        self._t: float | None = None
+        self._r_prev: Array | None = None
+        self.highpass = np.zeros(self.n)
+        self._pending: float | None = None  # first time above the threshold, not yet confirmed
+        self._onset: float | None = None
+        self._link: int | None = None
+        self._collision = False
+        self.detection = NO_CONTACT
+
+    def tare(self, residuals: Any) -> None:
+        """Record the bias from residual samples taken at rest with nothing touching.
+
+        Args:
+            residuals: (N, n) residual samples [Nm]; their mean is subtracted from now on,
+                their standard deviation sets the automatic isolation levels.
+        """
+        arr = np.asarray(residuals, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.n or arr.shape[0] == 0:
+            raise InputError(f"tare needs (N, {self.n}) residual samples, got shape {np.shape(residuals)}")
+        if not np.all(np.isfinite(arr)):
+            raise InputError("tare residual samples contain NaN or infinite values")
+        self.bias = arr.mean(axis=0)
+        self.noise_std = arr.std(axis=0)
+        if self._auto_isolation:
+            self.isolation_threshold = np.maximum(self.isolation_sigma * self.noise_std, self.isolation_floor)
+
+    def _above(self, r: Array, scale: float) -> bool:
+        if self.mode == "norm":
+            return bool(np.linalg.norm(r) > scale * self.threshold[0])
+        return bool(np.any(np.abs(r) > scale * self.threshold))
+
+    def _isolate(self, r: Array) -> int | None:
+        ratio = np.abs(r) / self.isolation_threshold
+        significant = np.flatnonzero(ratio > 1.0)
+        if significant.size:
+            return int(significant[-1]) + 1
+        # Above the detection threshold but no joint alone significant (norm mode, many
+        # small torques): the relatively largest joint is the best evidence.
+        return int(np.argmax(ratio)) + 1 if np.any(ratio > 0) else None
+
+    def update(self, t: float, r: Any) -> Detection:
+        """Feed one residual sample and return the verdict.
+
+        Args:
+            t: time stamp [s], strictly increasing.
+            r: (n,) residual [Nm] (untared: the tare bias is subtracted here).
+        """
+        if not np.isfinite(t):
+            raise InputError(f"time stamp must be finite, got {t}")
+        if self._t is not None and t <= self._t:
+            raise InputError(f"time stamps must increase strictly: {t} after {self._t}")
+        raw = vector(r, self.n, "residual")
+        rc = raw - self.bias
+        # First-order high-pass y' = -y/tau + x', exact for a ramp between samples.
+        if self._r_prev is not None and self._t is not None:
+            tau = 1.0 / (2.0 * np.pi * self.highpass_cutoff)
+            a = np.exp(-(t - self._t) / tau)
+            self.highpass = a * self.highpass + (raw - self._r_prev) * (tau / (t - self._t)) * (1.0 - a)
+        self._t, self._r_prev = float(t), raw
+        fast = float(np.linalg.norm(self.highpass)) > self.collision_threshold
+
+        if self._onset is None:  # no contact: look for one
+            if self._above(rc, 1.0):
+                if self._pending is None:
+                    self._pending = float(t)
+                    self._collision = False
+                self._collision |= fast
+                if t - self._pending >= self.min_duration - 1e-12:
+                    self._onset, self._link = self._pending, self._isolate(rc)
+            else:
+                self._pending = None
+                self._collision = False
+        else:  # in contact: look for its end
+            if self._above(rc, self.release_ratio):
+                self._collision |= fast
+                link = self._isolate(rc)
+                if link is not None and (self._link is None or link > self._link):
+                    self._link = link
+            else:
+                self._onset, self._pending, self._link, self._collision = None, None, None, False
+        if self._onset is None:
+            self.detection = NO_CONTACT
+        else:
+            kind = "collision" if self._collision else "intentional"
+            self.detection = Detection(True, self._link, kind, self._onset)
+        return self.detection
+
+    def run(self, t: Any, r: Any) -> list[Detection]:
+        """Verdicts over a whole log: (N,) times [s], (N, n) residuals [Nm]."""
+        t_arr, r_arr = np.asarray(t, dtype=float), np.asarray(r, dtype=float)
+        if t_arr.ndim != 1 or r_arr.shape != (t_arr.size, self.n):
+            raise InputError(f"run needs (N,) times and (N, {self.n}) residuals, got "
+                             f"{t_arr.shape} and {r_arr.shape}")
+        self.reset()
+        return [self.update(float(t_arr[k]), r_arr[k]) for k in range(t_arr.size)]

@@ -1,0 +1,266 @@
+"""Contact force estimation from the residual, eqs. (9)-(11) of the paper.
+
+With k contacts at known points, the residual r ~ tau_ext (n,) is explained by the stacked
+contact forces F = (F_1, ..., F_k) through the stacked transposed contact Jacobian
+
+    r = J^T F,   J^T = (J_1^T  ...  J_k^T)   (n x 3k; n x 6k with moments),
+
+and the estimate is the (damped) pseudo-inverse solution F^ = (J^T)^# r (eq. (10)/(11)).
+Joints distal to a contact have structurally zero rows in its J_k^T; they need no special
+treatment: they only lower the rank. Whatever lies in the null space of J^T produces no
+residual, so it is never recovered: the estimate reports the orthogonal projector onto
+the observable subspace, a basis of the unobservable one, and the part of a given force
+that is lost (``unobserved_part``).
+
+Stacked unknown ordering: (F_1, F_2, ...) with 3 components each, or with
+``full_wrench=True`` (F_1, M_1, F_2, M_2, ...) with 6 components each (eq. (4)).
+
+Damping (the paper's footnote 1): damped least squares with the classic
+Nakamura/Maciejewski rule on the smallest singular value s_min of J^T that is not
+structurally zero,
+
+    lambda^2 = (1 - (s_min / eps)^2) * lambda_max^2   if s_min < eps,   else 0,
+
+so a well-conditioned system gets the exact pseudo-inverse and damping only grows as the
+system approaches a singularity. Singular values below ``rank_tolerance * s_max`` count as
+exactly zero (rank deficiency, e.g. fewer informative residuals than unknowns): those
+directions are unobservable, excluded from the solution and reported, not damped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfsensor._checks import vector
+from vfsensor.errors import InputError
+from vfsensor.model import ModelState
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """A hypothesis of where a contact is.
+
+    Attributes:
+        link: 1-based link index (the body moved by joint ``link``).
+        point: (3,) contact point [m] in the base frame, at the current configuration.
+    """
+
+    link: int
+    point: np.ndarray
+
+
+@dataclass(frozen=True)
+class DampingRule:
+    """Damped least squares rule lambda^2 = (1 - (s_min/eps)^2) lambda_max^2 for s_min < eps.
+
+    Attributes:
+        threshold: eps, the smallest singular value of J^T [m for forces] under which
+            damping starts (default 0.005: a 5 mm effective lever; the paper's double
+            contact of Table II has s_min = 0.0067 m and stays undamped).
+        max_damping: lambda_max, the damping reached when s_min -> 0 [same unit]; it caps
+            the noise gain at 1 / (2 lambda_max) [N/Nm].
+        rank_tolerance: singular values below ``rank_tolerance * s_max`` are exact zeros
+            (rank deficiency, not near-singularity).
+    """
+
+    threshold: float = 5e-3
+    max_damping: float = 5e-3
+    rank_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name in ("threshold", "max_damping", "rank_tolerance"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise InputError(f"DampingRule.{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def none(cls) -> DampingRule:
+        """No damping at all: the plain (rank-truncated) pseudo-inverse."""
+        return cls(threshold=0.0, max_damping=0.0)
+
+    def damping(self, s_min: float) -> float:
+        """lambda [same unit as s_min] for the smallest nonzero singular value ``s_min``."""
+        if self.threshold <= 0 or s_min >= self.threshold:
+            return 0.0
+        return float(np.sqrt(1.0 - (s_min / self.threshold) ** 2) * self.max_damping)
+
+
+@dataclass(frozen=True)
+class ForceEstimate:
+    """The estimated contact forces and what can and cannot be known of them.
+
+    Attributes:
+        forces: (k, 3) estimated force [N] per contact, base frame.
+        moments: (k, 3) estimated moment [Nm] per contact with ``full_wrench``, else None.
+        rank: rank of the stacked J^T (n x m, m = 3k or 6k).
+        condition: s_max / s_min of the stacked J^T over all m unknowns (inf when
+            rank-deficient).
+        damping: the DLS damping lambda actually used.
+        observable: (m, m) orthogonal projector onto the observable subspace (row space of
+            J^T): P x is what the residual can reveal of a stacked unknown x.
+        covariance: (m, m) [N^2, N^2 m, N^2 m^2] covariance of the stacked estimate from
+            white residual noise of the given standard deviation.
+        unobservable_basis: (m, m - rank) orthonormal basis of the null space of J^T.
+        gain: (m, n) the linear map actually applied, x^ = gain @ r.
+    """
+
+    forces: np.ndarray
+    moments: np.ndarray | None
+    rank: int
+    condition: float
+    damping: float
+    observable: np.ndarray
+    covariance: np.ndarray
+    unobservable_basis: np.ndarray
+    gain: np.ndarray
+
+    @property
+    def stacked(self) -> Array:
+        """The stacked estimate (m,): (F_1, F_2, ...) or (F_1, M_1, F_2, M_2, ...)."""
+        if self.moments is None:
+            return np.asarray(self.forces, float).reshape(-1)
+        return np.hstack([self.forces, self.moments]).reshape(-1)
+
+    @property
+    def block(self) -> int:
+        """Unknowns per contact: 3 (forces) or 6 (force and moment)."""
+        return 3 if self.moments is None else 6
+
+    def unobserved_part(self, true_stacked: Any) -> Array:
+        """Per contact, the part of a true stacked unknown that no residual reveals.
+
+        Args:
+            true_stacked: (m,) true stacked unknown, or (k, 3) forces when estimating
+                forces only.
+
+        Returns:
+            (k, 3) or (k, 6) [N, Nm]: (I - P) x, the projection onto the null space of J^T.
+        """
+        return unobserved_part(self, true_stacked)
+
+    def observable_fraction(self, true_stacked: Any) -> float:
+        """|P x| / |x| of a true stacked unknown x: 1 fully observable, 0 invisible."""
+        x = _stacked(self, true_stacked)
+        norm = float(np.linalg.norm(x))
+        return float(np.linalg.norm(self.observable @ x)) / norm if norm > 0 else 1.0
+
+    def force_std(self) -> Array:
+        """(k, 3) standard deviation [N] of each estimated force component."""
+        std = np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)).reshape(-1, self.block)
+        return std[:, :3]
+
+
+def _stacked(estimate: ForceEstimate, true_stacked: Any) -> Array:
+    m = estimate.observable.shape[0]
+    x = np.asarray(true_stacked, dtype=float).reshape(-1)
+    if x.shape != (m,) or not np.all(np.isfinite(x)):
+        raise InputError(f"true stacked unknown must be {m} finite values "
+                         f"({m // estimate.block} contacts x {estimate.block}), got shape "
+                         f"{np.shape(true_stacked)}")
+    return x
+
+
+def unobserved_part(estimate: ForceEstimate, true_stacked: Any) -> Array:
+    """The component of a true stacked unknown lying in the unobservable subspace.
+
+    Args:
+        estimate: an estimate from ``estimate_forces``.
+        true_stacked: (m,) or (k, block) true forces (and moments).
+
+    Returns:
+        (k, block) per contact [N, Nm]: what the residual cannot show, so what the
+        estimate misses (with zero damping, x - x^ = this for r = J^T x).
+    """
+    x = _stacked(estimate, true_stacked)
+    return ((np.eye(x.size) - estimate.observable) @ x).reshape(-1, estimate.block)
+
+
+def stacked_jacobian_t(state: ModelState, contacts: Sequence[ContactPoint],
+                       full_wrench: bool = False) -> Array:
+    """The stacked transposed contact Jacobian (n, 3k) or (n, 6k) of eq. (11)."""
+    part: Literal["linear", "full"] = "full" if full_wrench else "linear"
+    return np.hstack([state.contact_jacobian(c.link, c.point, part).T for c in contacts])
+
+
+def _check_contacts(state: ModelState, contacts: Sequence[ContactPoint]) -> list[ContactPoint]:
+    if isinstance(contacts, ContactPoint):
+        contacts = [contacts]
+    try:
+        items = list(contacts)
+    except TypeError:
+        raise InputError(f"contacts must be a sequence of ContactPoint, got {contacts!r}") from None
+    if not items:
+        raise InputError("at least one contact point is needed to estimate a force")
+    checked = []
+    for j, c in enumerate(items):
+        if not isinstance(c, ContactPoint):
+            raise InputError(f"contact {j} must be a ContactPoint(link, point), got {c!r}")
+        checked.append(ContactPoint(state.robot.link_index(c.link),
+                                    vector(c.point, 3, f"contact {j} point")))
+    return checked
+
+
+def _residual_cov(residual_std: Any, n: int) -> Array:
+    std = np.asarray(residual_std, dtype=float)
+    if std.ndim == 0:
+        std = np.full(n, float(std))
+    std = vector(std, n, "residual_std")
+    if np.any(std < 0):
+        raise InputError(f"residual_std must be >= 0 [Nm], got {std}")
+    return std**2
+
+
+def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[ContactPoint],
+                    full_wrench: bool = False, residual_std: float | np.ndarray = 0.0,
+                    damping: DampingRule | None = None) -> ForceEstimate:
+    """Contact forces from the residual at known contact points, eqs. (10)/(11).
+
+    Args:
+        state: the tick's ModelState (the observer's ``state``).
+        residual: (n,) residual r [Nm] (~ tau_ext).
+        contacts: k >= 1 contact points (link, base-frame point [m]).
+        full_wrench: also estimate a moment per contact (6 unknowns each, eq. (4)).
+        residual_std: standard deviation [Nm] of the residual noise, scalar or (n,):
+            propagated to ``covariance``.
+        damping: the damped-least-squares rule (default ``DampingRule()``; see the module
+            docstring); ``DampingRule.none()`` for the plain pseudo-inverse.
+
+    Returns:
+        The estimate with its rank, conditioning, observable projector, unobservable basis
+        and covariance.
+    """
+    n = state.robot.n
+    r = vector(residual, n, "residual")
+    rule = DampingRule() if damping is None else damping
+    if not isinstance(rule, DampingRule):
+        raise InputError(f"damping must be a DampingRule or None, got {damping!r}")
+    var = _residual_cov(residual_std, n)
+    items = _check_contacts(state, contacts)
+    A = stacked_jacobian_t(state, items, full_wrench)  # (n, m)
+    m = A.shape[1]
+    U, s, Vt = np.linalg.svd(A, full_matrices=True)  # s: min(n, m) values, descending
+    s_max = float(s[0]) if s.size else 0.0
+    rank = int(np.sum(s > rule.rank_tolerance * s_max)) if s_max > 0 else 0
+    lam = rule.damping(float(s[rank - 1])) if rank else 0.0
+    s_kept = s[:rank]
+    inv = s_kept / (s_kept**2 + lam**2)
+    V_r, U_r = Vt[:rank].T, U[:, :rank]
+    gain = (V_r * inv) @ U_r.T  # (m, n)
+    x = gain @ r
+    condition = s_max / float(s[-1]) if rank == m and s[-1] > 0 else np.inf
+    cov = (gain * var) @ gain.T
+    block = 6 if full_wrench else 3
+    per = x.reshape(-1, block)
+    return ForceEstimate(
+        forces=per[:, :3].copy(),
+        moments=per[:, 3:].copy() if full_wrench else None,
+        rank=rank, condition=float(condition), damping=lam,
+        observable=V_r @ V_r.T, covariance=cov, unobservable_basis=Vt[rank:].T.copy(),
+        gain=gain)
