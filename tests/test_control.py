@@ -476,3 +476,80 @@ def test_bad_update_arguments(robot: RobotModel) -> None:
 def test_bad_gains(robot: RobotModel, kwargs: dict[str, Any]) -> None:
     with pytest.raises(InputError):
         AdmittanceController(robot, **kwargs)
+
+
+# -- figures for the report: .venv/bin/python tests/test_control.py [plot_dir] -----------------
+def figures(plot_dir: str | None = None) -> None:
+    """Print the measured figures of the closed loops (and plot them like Figs. 11 and 13)."""
+    robot = RobotModel("lwr4")
+    push = PointForce(3, surface_point(robot, PAPER_Q, 3, LINK3_LOCAL), SINGLE_F, SINGLE_ON, SINGLE_OFF)
+    s = closed_loop(robot, PAPER_Q, [push], SINGLE_END)
+    k = s.ticks(SINGLE_OFF - 0.01, SINGLE_OFF)[-1]
+    k_on = s.ticks(SINGLE_ON, SINGLE_ON + CYCLE)[0]
+    p_d, q_d = s.pd[k_on][3], s.qd[k_on]
+    disp = np.linalg.norm(s.pc[k][3] - s.pd[k][3])
+    f_true = np.linalg.norm(SINGLE_F)
+    print(f"single: steady |p_c - p_d| = {disp * 1e3:.2f} mm vs F/k_p = {f_true / K_P * 1e3:.2f} mm "
+          f"({(disp * K_P / f_true - 1) * 100:+.1f} %), |F_hat| = {np.linalg.norm(s.fhat[k][3]):.2f} N")
+    t = s.rec.array("t")
+    pc = np.column_stack([s.rec.array(f"f1_p{a}") for a in "xyz"])
+    ep, eq = np.linalg.norm(pc - p_d, axis=1), np.max(np.abs(s.rec.array("q") - q_d), axis=1)
+    after = t >= SINGLE_OFF
+
+    def settle(err: np.ndarray, tol: float) -> float:
+        bad = np.flatnonzero(after & (err >= tol))
+        return float(t[bad[-1] + 1] - SINGLE_OFF) if len(bad) else 0.0
+
+    idle = next(s.t[j] for j in s.ticks(SINGLE_OFF, SINGLE_END) if s.mode[j] == "idle")
+    print(f"single: return within 2 mm after {settle(ep, 2e-3):.3f} s, within 0.01 rad after "
+          f"{settle(eq, 0.01):.3f} s, idle after {idle - SINGLE_OFF:.3f} s; final errors "
+          f"{ep[-1] * 1e3:.3f} mm, {eq[-1]:.4f} rad")
+    pushes = [PointForce(6, surface_point(robot, PAPER_Q, 6, LINK6_LOCAL), DOUBLE_F1, 0.2, 4.0, "f1"),
+              PointForce(3, surface_point(robot, PAPER_Q, 3, LINK3_LOCAL), DOUBLE_F2, 2.0, 3.0, "f2")]
+    d = closed_loop(robot, PAPER_Q, pushes, 4.5)
+    ref = d.pc[d.ticks(1.995, 2.0)[0]][6]
+    moves = [np.linalg.norm(d.pc[j][6] - ref) for j in d.ticks(2.0, 4.0)]
+    print(f"double: first contact point moves at most {max(moves) * 1e3:.3f} mm while the second is "
+          f"added (2 s) and removed (3 s); second point displaced "
+          f"{np.linalg.norm(d.pc[d.ticks(2.995, 3.0)[0]][3] - d.pd[d.ticks(2.995, 3.0)[0]][3]) * 1e3:.1f} mm")
+    for name, run in (("collision (report only)", collision_run(robot, False)),
+                      ("collision (with 30 N impact)", collision_run(robot, True))):
+        speed = np.abs(run.rec.array("dq")).max(axis=1)
+        tt = run.rec.array("t")
+        at = speed[run.samples(COLLISION_AT, COLLISION_AT + 1e-3)[0]]
+        later = speed[run.samples(COLLISION_AT + 0.02, REARM_AT)]
+        below = tt[(tt >= COLLISION_AT) & (tt < REARM_AT)][np.flatnonzero(
+            speed[(tt >= COLLISION_AT) & (tt < REARM_AT)] >= 0.01)[-1] + 1] - COLLISION_AT
+        print(f"{name}: max joint speed {at:.3f} rad/s at detection, {later[0]:.4f} at +20 ms, "
+              f"max {later.max():.4f} after +20 ms; below 0.01 rad/s for good after {below * 1e3:.0f} ms")
+    lim = closed_loop(robot, LIMIT_Q0, [PointForce(3, surface_point(robot, LIMIT_Q0, 3, LINK3_LOCAL),
+                                                   [0, 0, -60.0], 0.1, 1.5)], 2.0)
+    print(f"limit: q2 max {lim.rec.array('q')[:, 1].max():.4f} rad (soft {robot.upper[1] - 0.05:.4f}, "
+          f"hard {robot.upper[1]:.4f})")
+    if plot_dir:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        for tag, run, links in (("single", s, [3]), ("double", d, [6, 3])):
+            fig, ax = plt.subplots(1 + 2 * len(links), 1, figsize=(7, 2.2 * (1 + 2 * len(links))), sharex=True)
+            ax[0].plot(run.t, np.array(run.cmd))
+            ax[0].set_ylabel("dq cmd [rad/s]")
+            for i, link in enumerate(links):
+                tk = [run.t[j] for j in range(len(run.t)) if link in run.fhat[j]]
+                ax[1 + i].plot(tk, [run.fhat[j][link] for j in range(len(run.t)) if link in run.fhat[j]])
+                ax[1 + i].set_ylabel(f"F_hat link {link} [N]")
+                te = [run.t[j] for j in range(len(run.t)) if link in run.pc[j]]
+                ax[1 + len(links) + i].plot(te, [(run.pc[j][link] - run.pd[j][link]) * 1e3
+                                                 for j in range(len(run.t)) if link in run.pc[j]])
+                ax[1 + len(links) + i].set_ylabel(f"p_c - p_d link {link} [mm]")
+            ax[-1].set_xlabel("t [s]")
+            fig.tight_layout()
+            fig.savefig(f"{plot_dir}/control_{tag}.png", dpi=80)
+            print(f"wrote {plot_dir}/control_{tag}.png")
+
+
+if __name__ == "__main__":
+    import sys
+
+    figures(sys.argv[1] if len(sys.argv) > 1 else None)

@@ -54,8 +54,8 @@ class ContactInput:
     """
 
     link: int | str
-    point: Array
-    force: Array
+    point: np.ndarray
+    force: np.ndarray
     kind: str = "intentional"
     observable: bool = True
 
@@ -138,6 +138,12 @@ class AdmittanceController:
         limit_gain: [1/s] near a limit the speed towards it is at most
             limit_gain * (distance to the soft limit); capped at 1/dt so a cycle never
             crosses it.
+
+    Latching: each contact fixes, when it starts, its material point (in its link frame, so
+    p_c follows the link), p_d and q_d. The primary's p_d and q_d enter the law; when the
+    last contact ends the return uses those of the last primary. A contact starting while
+    idle or returning begins a new interaction (earlier references are dropped). More than
+    two contacts: all but the primary are stacked into the secondary task of eq. (16).
 
     Attributes (for plots and scoring, updated by every ``update``):
         mode: "idle" | "admittance" | "returning" | "stopped".
