@@ -404,6 +404,24 @@ def test_return_then_idle_and_new_contact_relatches(robot: RobotModel) -> None:
     assert ctrl.q_d is not None and np.allclose(ctrl.q_d, q1)
 
 
+def test_retouch_while_returning_keeps_the_references(robot: RobotModel) -> None:
+    ctrl = AdmittanceController(robot)
+    s0 = robot.update(PAPER_Q, np.zeros(7))
+    ctrl.update(0.0, s0, [ContactInput(6, s0.to_world(6, LINK6_LOCAL), np.zeros(3))], CYCLE)
+    s1 = robot.update(PAPER_Q + 0.02, np.zeros(7))
+    ctrl.update(CYCLE, s1, [], CYCLE)
+    assert ctrl.mode == "returning"
+    # the same link touched again (a detector blip, a hand coming back): same p_d and q_d
+    ctrl.update(2 * CYCLE, s1, [ContactInput(6, s1.to_world(6, LINK6_LOCAL), np.zeros(3))], CYCLE)
+    assert ctrl.mode == "admittance" and ctrl.q_d is not None
+    np.testing.assert_allclose(ctrl.q_d, PAPER_Q)
+    np.testing.assert_allclose(ctrl.p_d[6], s0.to_world(6, LINK6_LOCAL))
+    # another link touched while returning: a new interaction
+    ctrl.update(3 * CYCLE, s1, [], CYCLE)
+    ctrl.update(4 * CYCLE, s1, [ContactInput(4, s1.to_world(4, [0.0, 0.065, 0.1]), np.zeros(3))], CYCLE)
+    np.testing.assert_allclose(ctrl.q_d, PAPER_Q + 0.02)
+
+
 def test_position_limit_bound_in_one_update(robot: RobotModel) -> None:
     ctrl = AdmittanceController(robot)
     q = PAPER_Q.copy()

@@ -142,7 +142,8 @@ class AdmittanceController:
     Latching: each contact fixes, when it starts, its material point (in its link frame, so
     p_c follows the link), p_d and q_d. The primary's p_d and q_d enter the law; when the
     last contact ends the return uses those of the last primary. A contact starting while
-    idle or returning begins a new interaction (earlier references are dropped). More than
+    idle, or on another link while returning, begins a new interaction (earlier references
+    are dropped); a touch of the link being returned for continues the interaction. More than
     two contacts: all but the primary are stacked into the secondary task of eq. (16).
 
     Attributes (for plots and scoring, updated by every ``update``):
@@ -232,7 +233,12 @@ class AdmittanceController:
 
         active = {link: c for link, c in by_link.items() if c.drives}
         if active:
-            if self.mode != "admittance":  # a new interaction: earlier references are dropped
+            # A new interaction drops earlier references, except a touch of the link the robot
+            # is returning for: that continues the interaction (a hand that lets go and comes
+            # back, or a blip of the detector) and keeps its p_d and q_d.
+            if self.mode == "returning" and self._returning in active:
+                self._latches = {self._returning: self._latches[self._returning]}
+            elif self.mode != "admittance":
                 self._latches.clear()
             for link in list(self._latches):
                 if link not in active:

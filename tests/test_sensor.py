@@ -1,0 +1,89 @@
+"""The VirtualForceSensor facade on MuJoCo runs, scored against the simulator's truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfsensor.errors import InputError
+from vfsensor.model import RobotModel
+from vfsensor.sensor import VirtualForceSensor
+from vfsensor.sim.controllers import JointTracker, hold
+from vfsensor.sim.hands import Hand
+from vfsensor.sim.world import PointForce, World
+
+Q = np.array([0.3, 0.7, -0.2, -1.3, 0.4, 0.9, 0.2])
+
+
+def run_sensor(world: World, sensor: VirtualForceSensor, duration: float, hands: list[Hand] | None = None):
+    controller = JointTracker(hold(world.q))
+    out = []
+    for k in range(round(duration / world.dt)):
+        tau = controller(world)
+        world.tau = np.clip(tau, -world.robot.effort_limit, world.robot.effort_limit)
+        q, dq, tau_m = world.measure()
+        seen = None
+        if hands and k % 33 == 0:
+            seen = np.array([h.hand_position(world) for h in hands])
+        out.append((world.t, sensor.update(world.t, q, tau_m, dq, hands=seen)))
+        world.step(tau)
+    return out
+
+
+def test_tracked_hand_gives_the_contact_and_its_force() -> None:
+    robot = RobotModel("lwr4")
+    point = robot.update(Q, np.zeros(7)).to_world(5, [0.0, -0.08, 0.32])
+    hand = Hand(5, point, force=15.0, start=0.3, end=5.0, label="h1")
+    world = World(robot, agents=[hand])
+    world.reset(Q)
+    sensor = VirtualForceSensor(robot, gain=100.0, max_distance=0.08)
+    out = run_sensor(world, sensor, 1.5, [hand])
+    _, est = out[-1]
+    f_true, p_true, link = hand.contact(world)
+    assert est.contact and link == 5 and len(est.contacts) == 1
+    c = est.contacts[0]
+    assert c.link == 5 and c.source == "hands" and c.observed_dims == 3
+    assert np.linalg.norm(c.point - p_true) < 0.005
+    assert np.linalg.norm(c.force - f_true) < 0.05 * np.linalg.norm(f_true)
+    assert np.all(c.force_std > 0) and np.all(c.force_std < 1.0)
+    assert not any(e.contact for tt, e in out if tt < 0.2)  # nothing before the touch
+
+
+def test_without_camera_the_residual_locates_the_contact() -> None:
+    robot = RobotModel("lwr4")
+    state = robot.update(Q, np.zeros(7))
+    point = state.to_world(6, [0.0, 0.0, 0.06])  # on the wrist sphere
+    force = np.array([8.0, -12.0, -6.0])
+    world = World(robot, agents=[PointForce(6, point, force, start=0.2)])
+    world.reset(Q)
+    sensor = VirtualForceSensor(robot, gain=100.0)
+    _, est = run_sensor(world, sensor, 1.0)[-1]
+    assert est.contact and len(est.contacts) == 1
+    c = est.contacts[0]
+    assert c.source == "residual" and c.link in (6, 7)
+    # the residual pins the line of action, not the point on it
+    assert np.linalg.norm(c.point - point) < 0.06
+    J = est.state.contact_jacobian(c.link, c.point)
+    assert np.linalg.norm(J.T @ c.force - est.residual) < 0.05 * np.linalg.norm(est.residual)
+
+
+def test_tare_removes_the_bias_of_a_wrong_model() -> None:
+    truth = RobotModel("lwr4")
+    world = World(truth)
+    world.reset(Q)
+    sensor = VirtualForceSensor(truth.perturbed(seed=5, mass_rel=0.05), gain=100.0)
+    rest = run_sensor(world, sensor, 0.5)
+    bias = np.array([e.residual for _, e in rest[-100:]])
+    assert np.abs(bias.mean(axis=0)).max() > 0.3  # the model error looks like a touch
+    sensor.tare(bias)
+    _, est = run_sensor(world, sensor, 0.2)[-1]
+    assert np.abs(est.residual).max() < 0.05 and not est.contact
+
+
+def test_bad_samples() -> None:
+    sensor = VirtualForceSensor("lwr4")
+    sensor.update(0.0, Q, np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError):
+        sensor.update(0.001, np.full(7, np.nan), np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError):
+        sensor.update(0.002, Q, np.zeros(7), np.zeros(7), hands=np.zeros((2, 2)))
