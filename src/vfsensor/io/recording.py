@@ -1,0 +1,322 @@
+"""Depth-camera recordings: a folder with the camera calibration, the frames and their joint
+positions, and optionally tracked hand positions.
+
+Layout of a recording folder::
+
+    camera.json   {"fx", "fy", "cx", "cy" [px], "width", "height" [px],
+                   "T_base_camera": 4x4 (camera optical frame, OpenCV axes, in the base frame),
+                   optional "min_depth", "max_depth" [m]}
+    frames.csv    t [s] (strictly increasing), q1..qn [rad], depth (file name relative to the folder)
+    depth/...     one file per frame: 16-bit PNG in millimetres (0 = no reading) or .npy
+                  float32 in metres (0 or NaN = no reading)
+    hands.csv     optional: t, h1_x, h1_y, h1_z[, h2_x, h2_y, h2_z] [m], base frame, one row per
+                  frame (same t); empty cells = hand not tracked
+    truth.csv     optional ground truth of simulated recordings (not read here)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+from vfsensor.errors import InputError, LogFormatError
+from vfsensor.io.log import check_time, read_table, write_table
+from vfsensor.perception.camera import DepthCamera
+
+Array = NDArray[np.float64]
+_CAMERA_KEYS = ("fx", "fy", "cx", "cy", "width", "height", "T_base_camera")
+
+
+def read_depth(path: str | Path, camera: DepthCamera | None = None) -> NDArray[np.float32]:
+    """One depth image [m] (H, W) float32 from a 16-bit millimetre PNG or a float32 .npy file."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError(f"depth file not found: {path}")
+    try:
+        if path.suffix.lower() == ".png":
+            with Image.open(path) as img:
+                raw = np.array(img)
+            if raw.dtype not in (np.uint16, np.int32, np.uint8) or raw.ndim != 2:
+                raise LogFormatError(f"{path}: expected a single-channel 16-bit PNG in millimetres, "
+                                     f"got mode {raw.dtype} shape {raw.shape}")
+            depth = raw.astype(np.float32) / 1000.0
+        elif path.suffix.lower() == ".npy":
+            depth = np.load(path, allow_pickle=False)
+            if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
+                raise LogFormatError(f"{path}: expected a 2-D float array in metres, got {depth.dtype} {depth.shape}")
+            depth = np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        else:
+            raise LogFormatError(f"{path}: depth files must be .png (16-bit mm) or .npy (float32 m)")
+    except (OSError, ValueError) as exc:
+        raise LogFormatError(f"cannot read depth file {path}: {exc}") from exc
+    if camera is not None and depth.shape != camera.shape:
+        raise LogFormatError(f"{path}: depth image is {depth.shape[1]}x{depth.shape[0]}, "
+                             f"the camera is {camera.width}x{camera.height}")
+    return depth
+
+
+def write_depth(path: str | Path, depth: Any) -> None:
+    """Write a depth image [m]: ``.png`` as 16-bit millimetres (0 = no reading), ``.npy`` float32."""
+    path = Path(path)
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise InputError(f"depth image must be 2-D, got shape {d.shape}")
+    d = np.where(np.isfinite(d) & (d > 0), d, 0.0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".png":
+        mm = np.clip(np.round(d * 1000.0), 0, 65535).astype(np.uint16)
+        Image.fromarray(mm).save(path)
+    elif path.suffix.lower() == ".npy":
+        np.save(path, d.astype(np.float32))
+    else:
+        raise InputError(f"depth files must end in .png or .npy, got {path.name}")
+
+
+def read_camera(path: str | Path) -> DepthCamera:
+    """The calibration in ``camera.json``; LogFormatError naming what is wrong."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise LogFormatError(f"missing camera calibration {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise LogFormatError(f"{path}: not valid JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise LogFormatError(f"{path}: expected a JSON object with keys {', '.join(_CAMERA_KEYS)}")
+    missing = [k for k in _CAMERA_KEYS if k not in data]
+    if missing:
+        raise LogFormatError(f"{path}: missing keys {', '.join(missing)} (need {', '.join(_CAMERA_KEYS)})")
+    try:
+        T = np.asarray(data["T_base_camera"], dtype=float)
+        nums = {k: float(data[k]) for k in ("fx", "fy", "cx", "cy")}
+        w, h = data["width"], data["height"]
+        if not (isinstance(w, int) and isinstance(h, int)):
+            raise LogFormatError(f"{path}: width and height must be integers [px], got {w!r}, {h!r}")
+        extra = {k: float(data[k]) for k in ("min_depth", "max_depth") if k in data}
+        return DepthCamera(width=w, height=h, T_base_camera=T, **nums, **extra)
+    except (TypeError, ValueError, InputError) as exc:
+        raise LogFormatError(f"{path}: invalid calibration: {exc}") from exc
+
+
+def write_camera(path: str | Path, camera: DepthCamera) -> None:
+    """Write ``camera.json``."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(camera.to_dict(), indent=2))
+
+
+@dataclass
+class DepthRecording:
+    """A recording folder, read and checked; depth images load on demand.
+
+    Attributes:
+        folder: the folder; camera: the calibration; t: (N,) [s]; q: (N, n) [rad];
+        depth_files: N paths; hands: (N, k, 3) tracked hand positions [m] (NaN: untracked) or None.
+    """
+
+    folder: Path
+    camera: DepthCamera
+    t: Array
+    q: Array
+    depth_files: list[Path]
+    hands: Array | None = None
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def depth(self, i: int) -> NDArray[np.float32]:
+        """Frame i's depth image (H, W) [m]."""
+        return read_depth(self.depth_files[i], self.camera)
+
+
+def read_hands(path: str | Path, t: Array) -> Array:
+    """Hand positions (N, k, 3) [m] from ``hands.csv``, on the frames' time stamps ``t``."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError(f"hands file not found: {path}")
+    cols = read_table(path)
+    if "t" not in cols:
+        raise LogFormatError(f"{path}: missing column 't'")
+    k = 0
+    while all(f"h{k + 1}_{a}" in cols for a in "xyz"):
+        k += 1
+    if k == 0:
+        raise LogFormatError(f"{path}: need columns h1_x, h1_y, h1_z (and optionally h2_x, h2_y, h2_z); "
+                             f"found {', '.join(cols)}")
+    check_time(cols["t"], str(path))
+    if len(cols["t"]) != len(t) or not np.allclose(cols["t"], t, atol=1e-6):
+        raise LogFormatError(f"{path}: time stamps must be those of frames.csv ({len(t)} rows), "
+                             f"got {len(cols['t'])} rows")
+    hands = np.stack([np.column_stack([cols[f"h{j + 1}_{a}"] for a in "xyz"]) for j in range(k)], axis=1)
+    partial = np.isnan(hands).any(axis=2) & ~np.isnan(hands).all(axis=2)
+    if partial.any():
+        row = int(np.argwhere(partial)[0, 0])
+        raise LogFormatError(f"{path}: data row {row + 2} has a hand with only some coordinates; "
+                             "leave all three empty for an untracked hand")
+    if np.isinf(hands).any():
+        raise LogFormatError(f"{path}: infinite hand coordinates")
+    return hands
+
+
+def read_recording(folder: str | Path, n: int | None = None, hands: str | Path | None = None) -> DepthRecording:
+    """Read and check a recording folder.
+
+    Args:
+        folder: the recording folder.
+        n: the robot's joint count (checked against q1..qn), or None to infer it.
+        hands: a hands CSV to use instead of the folder's optional ``hands.csv``.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise LogFormatError(f"recording folder not found: {folder}")
+    camera = read_camera(folder / "camera.json")
+    frames = folder / "frames.csv"
+    try:
+        with frames.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except FileNotFoundError:
+        raise LogFormatError(f"missing {frames} (columns t, q1..qn, depth)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LogFormatError(f"cannot read {frames}: {exc}") from exc
+    if len(rows) < 2:
+        raise LogFormatError(f"{frames}: need a header and at least one frame")
+    header = [h.strip() for h in rows[0]]
+    found = 0
+    while f"q{found + 1}" in header:
+        found += 1
+    if "t" not in header or "depth" not in header or found == 0:
+        raise LogFormatError(f"{frames}: need columns t, q1..qn, depth; got {', '.join(header)}")
+    if n is not None and found != n:
+        raise LogFormatError(f"{frames}: has joint columns q1..q{found}, the robot has {n} joints")
+    it, idep = header.index("t"), header.index("depth")
+    iq = [header.index(f"q{j + 1}") for j in range(found)]
+    t = np.zeros(len(rows) - 1)
+    q = np.zeros((len(rows) - 1, found))
+    files = []
+    for i, row in enumerate(rows[1:]):
+        if len(row) != len(header):
+            raise LogFormatError(f"{frames}: line {i + 2} has {len(row)} fields, header has {len(header)}")
+        try:
+            t[i] = float(row[it])
+            q[i] = [float(row[j]) for j in iq]
+        except ValueError:
+            raise LogFormatError(f"{frames}: line {i + 2}: t and q1..q{found} must be numbers") from None
+        name = row[idep].strip()
+        if not name:
+            raise LogFormatError(f"{frames}: line {i + 2}: empty depth file name")
+        path = folder / name
+        if not path.is_file():
+            raise LogFormatError(f"{frames}: line {i + 2}: depth file {name!r} not found in {folder}")
+        files.append(path)
+    check_time(t, str(frames))
+    if not np.all(np.isfinite(q)):
+        bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
+        raise LogFormatError(f"{frames}: NaN or infinite joint positions at data rows {(bad[:5] + 2).tolist()}")
+    hands_path = Path(hands) if hands is not None else folder / "hands.csv"
+    h = read_hands(hands_path, t) if hands is not None or hands_path.is_file() else None
+    return DepthRecording(folder, camera, t, q, files, h)
+
+
+def write_recording(folder: str | Path, camera: DepthCamera, t: Any, q: Any, depths: Iterable[Any],
+                    hands: Any = None, fmt: str = "png") -> Path:
+    """Write a recording folder (see the module docstring); returns the folder.
+
+    Args:
+        folder: output folder (created).
+        camera: the calibration.
+        t: (N,) [s] strictly increasing; q: (N, n) [rad].
+        depths: N depth images (H, W) [m].
+        hands: optional (N, k, 3) hand positions [m] (NaN: untracked).
+        fmt: "png" (16-bit mm) or "npy" (float32 m).
+    """
+    if fmt not in ("png", "npy"):
+        raise InputError(f"depth format must be 'png' or 'npy', got {fmt!r}")
+    folder = Path(folder)
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or len(q) != len(t):
+        raise InputError(f"q must be (N, n) with N = len(t) = {len(t)}, got {q.shape}")
+    check_time(t, "recording")
+    write_camera(folder / "camera.json", camera)
+    names = []
+    count = 0
+    for i, depth in enumerate(depths):
+        if np.shape(depth) != camera.shape:
+            raise InputError(f"depth image {i} has shape {np.shape(depth)}, camera is {camera.shape}")
+        name = f"depth/{i:06d}.{fmt}"
+        write_depth(folder / name, depth)
+        names.append(name)
+        count += 1
+    if count != len(t):
+        raise InputError(f"got {count} depth images for {len(t)} time stamps")
+    with (folder / "frames.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", *[f"q{j + 1}" for j in range(q.shape[1])], "depth"])
+        for i in range(len(t)):
+            w.writerow([repr(float(t[i])), *[repr(float(v)) for v in q[i]], names[i]])
+    if hands is not None:
+        h = np.asarray(hands, dtype=float)
+        if h.ndim != 3 or h.shape[0] != len(t) or h.shape[2] != 3:
+            raise InputError(f"hands must be (N, k, 3) with N = {len(t)}, got {h.shape}")
+        cols: dict[str, Any] = {"t": t}
+        for j in range(h.shape[1]):
+            cols |= {f"h{j + 1}_{a}": h[:, j, k] for k, a in enumerate("xyz")}
+        write_table(folder / "hands.csv", cols)
+    return folder
+
+
+def record_touches(out_dir: str | Path, seed: int = 0, duration: float = 6.0, hands: int = 1,
+                   noise: bool = True, episode: float = 1.5, fmt: str = "png", tracker_noise: float = 0.0,
+                   progress: bool = False) -> Path:
+    """Simulate hands touching links 3..7 of the LWR and write a recording with ground truth.
+
+    The run is a series of episodes of ``episode`` seconds, each with a random arm
+    configuration and ``hands`` hands touching random points of random links 3..7 (approach,
+    press with 5-20 N, withdraw), seen by the world's Kinect (640x480 at 30 Hz). Besides the
+    recording it writes ``hands.csv`` (the true palm centres, plus ``tracker_noise`` [m] of
+    white noise; empty when a hand is out of the scene) and ``truth.csv``
+    (t, h{k}_contact, h{k}_link, h{k}_px/_py/_pz contact point [m], h{k}_x/_y/_z force [N]).
+
+    Args:
+        out_dir: output folder.
+        seed: random seed (configurations, points, noise).
+        duration: total length [s].
+        hands: 1 or 2 simultaneous hands.
+        noise: Kinect-like depth noise (else perfect depth).
+        episode: length of each episode [s].
+        fmt: depth file format, "png" or "npy".
+        tracker_noise: std [m] of the noise added to the tracked hand positions.
+        progress: show a progress bar.
+
+    Returns:
+        the recording folder.
+    """
+    from vfsensor.sim.hands import simulate_touches
+
+    frames = simulate_touches(seed=seed, duration=duration, hands=hands, noise=noise, episode=episode,
+                              progress=progress)
+    rng = np.random.default_rng(seed + 7919)
+    t = np.array([f.t for f in frames])
+    hand_pos = np.array([f.hands for f in frames])
+    if tracker_noise > 0:
+        hand_pos = hand_pos + rng.normal(0.0, tracker_noise, hand_pos.shape)
+    folder = write_recording(out_dir, frames[0].camera, t, np.array([f.q for f in frames]),
+                             (f.depth for f in frames), hand_pos, fmt)
+    truth: dict[str, Any] = {"t": t}
+    for k in range(hands):
+        truth[f"h{k + 1}_contact"] = [f.truth_link[k] > 0 for f in frames]
+        truth[f"h{k + 1}_link"] = [f.truth_link[k] for f in frames]
+        for j, a in enumerate("xyz"):
+            truth[f"h{k + 1}_p{a}"] = [f.truth_point[k][j] for f in frames]
+        for j, a in enumerate("xyz"):
+            truth[f"h{k + 1}_{a}"] = [f.truth_force[k][j] for f in frames]
+    truth = {k: np.asarray(v, dtype=float) for k, v in truth.items()}
+    write_table(folder / "truth.csv", truth)
+    return folder

@@ -1,0 +1,106 @@
+"""Human points near the robot: (a) hand positions from an external tracker, (b) found in
+the depth image as the non-robot points close to the robot surface, grouped into up to
+two clusters (two hands, or any body parts).
+
+For a cluster found in the depth image, the representative "hand point" is chosen for
+contact localization: the cluster's points nearest the robot (within ``band`` of the
+nearest one, robust to depth noise) are averaged and that average is used as the human
+point whose closest robot-surface point is the contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from vfsensor.errors import InputError
+from vfsensor.perception.localization import check_hands
+from vfsensor.perception.surface import RobotSurface
+
+Array = NDArray[np.float64]
+
+
+def tracked_hands(hands: Any) -> Array:
+    """Hand positions (k, 3) [m] from a tracker, with untracked hands (all-NaN rows) dropped.
+
+    A row with some but not all coordinates missing is an error (InputError).
+    """
+    arr = np.asarray(hands, dtype=float)
+    if arr.ndim == 1 and arr.size % 3 == 0:
+        arr = arr.reshape(-1, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InputError(f"hand positions must have shape (k, 3) [m], got {arr.shape}")
+    missing = ~np.isfinite(arr)
+    partial = missing.any(axis=1) & ~missing.all(axis=1)
+    if partial.any():
+        raise InputError(f"hand positions rows {np.flatnonzero(partial).tolist()} are partly NaN: "
+                         "give all three coordinates, or none for an untracked hand")
+    return check_hands(arr[~missing.all(axis=1)])
+
+
+@dataclass(frozen=True)
+class HumanCluster:
+    """One group of human points near the robot.
+
+    Attributes:
+        points: (N, 3) the cluster's points [m], base frame.
+        distance: (N,) their distances to the robot surface [m].
+        link: (N,) the link nearest each point.
+        representative: (3,) the point used for contact localization [m].
+    """
+
+    points: Array
+    distance: Array
+    link: NDArray[np.intp]
+    representative: Array
+
+
+class HumanExtractor:
+    """Finds human points near the robot among the non-robot points of a depth image.
+
+    Args:
+        surface: the robot's surface.
+        max_distance: points farther than this from the robot surface [m] are ignored.
+        link_gap: points of one cluster are within this distance of each other [m].
+        min_points: smaller clusters are noise.
+        max_clusters: at most this many clusters (the two largest) are returned.
+        band: the representative averages the points within ``band`` [m] of the nearest.
+    """
+
+    def __init__(self, surface: RobotSurface, max_distance: float = 0.08, link_gap: float = 0.02,
+                 min_points: int = 15, max_clusters: int = 2, band: float = 0.01) -> None:
+        if not (max_distance > 0 and link_gap > 0 and min_points >= 1 and max_clusters >= 1 and band >= 0):
+            raise InputError("human extraction needs max_distance, link_gap > 0, min_points, max_clusters >= 1, "
+                             "band >= 0")
+        self.surface, self.max_distance, self.link_gap = surface, max_distance, link_gap
+        self.min_points, self.max_clusters, self.band = min_points, max_clusters, band
+
+    def extract(self, points: Array, placements: tuple[Array, Array]) -> list[HumanCluster]:
+        """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements."""
+        if len(points) == 0:
+            return []
+        res = self.surface.query(None, points, placements)
+        # contacts with the fixed base (and the floor around it) do not matter: drop them
+        near = (res.distance < self.max_distance) & (res.link >= 1)
+        if near.sum() < self.min_points:
+            return []
+        pts, dist, link = points[near], res.distance[near], res.link[near]
+        pairs = cKDTree(pts).query_pairs(self.link_gap, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
+        count, labels = connected_components(graph, directed=False)
+        sizes = np.bincount(labels, minlength=count)
+        order = [c for c in np.argsort(-sizes) if sizes[c] >= self.min_points][: self.max_clusters]
+        out = []
+        for c in order:
+            sel = labels == c
+            d = dist[sel]
+            lo = np.percentile(d, 2.0)  # robust nearest: noisy depths scatter both ways
+            close = d <= lo + self.band
+            out.append(HumanCluster(pts[sel], d, link[sel], pts[sel][close].mean(axis=0)))
+        return out

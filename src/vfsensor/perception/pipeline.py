@@ -1,0 +1,133 @@
+"""The whole per-frame perception step (paper Fig. 4): depth image -> robot filtered out ->
+human points -> contact points on the robot surface.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from vfsensor.model import RobotModel
+from vfsensor.perception.camera import DepthCamera
+from vfsensor.perception.humans import HumanCluster, HumanExtractor, tracked_hands
+from vfsensor.perception.localization import ContactLocalizer, LocatedContact
+from vfsensor.perception.self_filter import FilterResult, SelfFilter
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class FrameInfo:
+    """What the last ``process`` call saw and how long each part took.
+
+    Attributes:
+        filter: the self-filter result (None when tracker hands were given).
+        clusters: the human clusters found in the depth image.
+        hands: the hand / human points used, (k, 3) [m].
+        timings: milliseconds per part: "self_filter", "human_extraction", "localization".
+    """
+
+    filter: FilterResult | None = None
+    clusters: list[HumanCluster] = field(default_factory=list)
+    hands: Array = field(default_factory=lambda: np.zeros((0, 3)))
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+class DepthPerception:
+    """Contacts from a depth image (and optionally tracked hand positions).
+
+    With ``hands`` given (an external hand tracker, the paper's setting) the contacts are the
+    closest surface points of the hands. Without, the robot is filtered out of the depth
+    image, the human points near the robot are clustered (at most two clusters), and each
+    cluster's representative point is localized.
+
+    Args:
+        robot: the robot model.
+        camera: the calibrated depth camera.
+        max_distance: a hand / human point farther than this from the surface [m] is no contact.
+        human_distance: non-robot points closer than this to the robot surface [m] are human.
+        max_points: at most this many candidate points are examined (evenly subsampled).
+        filter_kw: options of ``SelfFilter`` (margin, sigma_coef, k_sigma, ...).
+        human_kw: options of ``HumanExtractor`` (link_gap, min_points, band, ...).
+    """
+
+    def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.05,
+                 human_distance: float = 0.08, max_points: int = 6000,
+                 filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
+        self.robot, self.camera = robot, camera
+        self.localizer = ContactLocalizer(robot, max_distance)
+        self.self_filter = SelfFilter(robot, camera, **(filter_kw or {}))
+        self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
+        self.human_distance, self.max_points = human_distance, int(max_points)
+        self.last = FrameInfo()
+
+    def close(self) -> None:
+        """Release the renderer."""
+        self.self_filter.close()
+
+    def candidates(self, depth: NDArray[np.floating], result: FilterResult) -> Array:
+        """Non-robot points (N, 3) [m] that may lie within ``human_distance`` of the robot."""
+        r0, r1, c0, c1 = result.roi
+        if r1 <= r0:
+            return np.zeros((0, 3))
+        R = result.rendered
+        dr = depth[r0:r1, c0:c1]
+        # image-space prefilter: near the silhouette, at depths around the robot's
+        sil = np.isfinite(R)
+        z_near = float(np.min(R[sil])) if sil.any() else self.camera.max_depth
+        reach = int(np.ceil(max(self.camera.fx, self.camera.fy) * self.human_distance / z_near)) + 1
+        size = 2 * reach + 1
+        lo = ndimage.minimum_filter(R, size=size, mode="constant", cval=np.inf)
+        hi = ndimage.maximum_filter(np.where(sil, R, -np.inf), size=size, mode="constant", cval=-np.inf)
+        with np.errstate(invalid="ignore"):
+            ok = (~result.robot[r0:r1, c0:c1]) & (dr >= lo - self.human_distance) & (dr <= hi + self.human_distance)
+            ok &= (dr >= self.camera.min_depth) & (dr <= self.camera.max_depth)
+        rows, cols = np.nonzero(ok)
+        if len(rows) > self.max_points:
+            keep = np.linspace(0, len(rows) - 1, self.max_points).astype(int)
+            rows, cols = rows[keep], cols[keep]
+        rows, cols = rows + r0, cols + c0
+        return self.camera.camera_to_base(self.camera.to_camera(depth, rows, cols))
+
+    def process(self, q: Any, depth: Any, hands: Any = None) -> list[LocatedContact]:
+        """Contacts in one frame.
+
+        Args:
+            q: (n,) measured joint positions [rad] at the frame's time.
+            depth: (H, W) depth image [m] (0/NaN/out of range: no reading).
+            hands: optional (k, 3) tracked hand positions [m], base frame; all-NaN rows are
+                untracked hands and are skipped.
+
+        Returns:
+            the located contacts (at most one per hand / cluster).
+        """
+        q = self.robot.check_q(q)
+        D = self.camera.check_depth(depth)
+        info = FrameInfo()
+        t0 = time.perf_counter()
+        placements = self.robot.link_placements(q)
+        if hands is not None:
+            h = tracked_hands(hands)
+            t1 = time.perf_counter()
+            contacts = self.localizer.locate(q, h, placements)
+            info.hands, info.timings = h, {"self_filter": 0.0, "human_extraction": 0.0,
+                                           "localization": 1e3 * (time.perf_counter() - t1)}
+            self.last = info
+            return contacts
+        info.filter = self.self_filter.apply(q, D, placements, pad=self.human_distance)
+        t1 = time.perf_counter()
+        info.clusters = self.humans.extract(self.candidates(D, info.filter), placements)
+        t2 = time.perf_counter()
+        h = np.array([c.representative for c in info.clusters]).reshape(-1, 3)
+        contacts = self.localizer.locate(q, h, placements)
+        t3 = time.perf_counter()
+        info.hands = h
+        info.timings = {"self_filter": 1e3 * (t1 - t0), "human_extraction": 1e3 * (t2 - t1),
+                        "localization": 1e3 * (t3 - t2)}
+        self.last = info
+        return contacts
