@@ -4,7 +4,8 @@
      Link i is the body moved by joint i; its frame sits on joint i's axis (z).
      Inertial parameters and collision shapes are APPROXIMATIONS: no exact public set exists.
      Masses sum to about 16 kg; each link is a solid cylinder for its inertia; collision
-     geometry is cylinders of 0.045-0.07 m radius with spherical joint housings. -->
+     geometry is cylinders of 0.045-0.07 m radius; the spherical housings of joints 2, 4
+     and 6 belong to the links they move (2, 4, 6), as on the real arm. -->
 <robot name="lwr4">
   <material name="lwr_orange"><color rgba="1.0 0.45 0.0 1"/></material>
   <material name="lwr_grey"><color rgba="0.7 0.7 0.7 1"/></material>
@@ -31,22 +32,13 @@
       <inertia ixx="0.0123075" ixy="0" ixz="0" iyy="0.0123075" iyz="0" izz="0.006615"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.2100" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.07" length="0.2000"/></geometry>
-      <material name="lwr_grey"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.31" rpy="0 0 0"/>
-      <geometry><sphere radius="0.07"/></geometry>
+      <origin xyz="0 0 0.1900" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.1600"/></geometry>
       <material name="lwr_grey"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.2100" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.07" length="0.2000"/></geometry>
-    </collision>
-    <collision>
-      <origin xyz="0 0 0.31" rpy="0 0 0"/>
-      <geometry><sphere radius="0.07"/></geometry>
+      <origin xyz="0 0 0.1900" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.1600"/></geometry>
     </collision>
   </link>
   <joint name="lwr_joint_1" type="revolute">
@@ -95,22 +87,13 @@
       <inertia ixx="0.00797396" ixy="0" ixz="0" iyy="0.00797396" iyz="0" izz="0.00528125"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.3200" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.065" length="0.1600"/></geometry>
-      <material name="lwr_grey"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.4" rpy="0 0 0"/>
-      <geometry><sphere radius="0.065"/></geometry>
+      <origin xyz="0 0 0.3000" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.065" length="0.1200"/></geometry>
       <material name="lwr_grey"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.3200" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.065" length="0.1600"/></geometry>
-    </collision>
-    <collision>
-      <origin xyz="0 0 0.4" rpy="0 0 0"/>
-      <geometry><sphere radius="0.065"/></geometry>
+      <origin xyz="0 0 0.3000" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.065" length="0.1200"/></geometry>
     </collision>
   </link>
   <joint name="lwr_joint_3" type="revolute">
@@ -159,22 +142,13 @@
       <inertia ixx="0.004995" ixy="0" ixz="0" iyy="0.004995" iyz="0" izz="0.00324"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.3150" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.1500"/></geometry>
-      <material name="lwr_grey"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.39" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <origin xyz="0 0 0.2950" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.1100"/></geometry>
       <material name="lwr_grey"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.3150" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.1500"/></geometry>
-    </collision>
-    <collision>
-      <origin xyz="0 0 0.39" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <origin xyz="0 0 0.2950" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.1100"/></geometry>
     </collision>
   </link>
   <joint name="lwr_joint_5" type="revolute">
