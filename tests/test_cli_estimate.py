@@ -1,0 +1,121 @@
+"""The estimate and validate commands: output columns, forces, and one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vfsensor.cli import main
+from vfsensor.io.log import write_table
+from vfsensor.model import RobotModel
+from vfsensor.sim.controllers import JointTracker, hold
+from vfsensor.sim.world import PointForce, World
+from vfsensor.validation import PAPER_Q
+
+PUSH_POINT = np.array([-0.5414, -0.1414, 0.326 + 0.035])  # on link 4, base frame at sample 0
+PUSH = np.array([6.0, -4.0, -15.0])  # [N]
+
+
+def read_rows(path: Path) -> tuple[list[str], dict[str, list[str]]]:
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = list(reader)
+    return header, {h: [r[j] for r in rows] for j, h in enumerate(header)}
+
+
+def numbers(cells: list[str]) -> np.ndarray:
+    return np.array([float(c) if c else np.nan for c in cells])
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The held LWR pushed on link 4 from t = 0.3 s (a recording with ground truth)."""
+    world = World("lwr4", [PointForce(4, PUSH_POINT, PUSH, start=0.3)])
+    world.reset(PAPER_Q)
+    rec = world.run(0.8, JointTracker(hold(PAPER_Q)))
+    path = tmp_path_factory.mktemp("estimate") / "log.csv"
+    write_table(path, rec.columns())
+    return path
+
+
+def contact_arg(link: int, point: np.ndarray) -> str:
+    return f"{link}:" + ",".join(repr(float(v)) for v in point)
+
+
+def test_estimate_columns_and_force(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "est.csv"
+    assert main(["estimate", str(log), "--robot", "lwr4", "--contact", contact_arg(4, PUSH_POINT),
+                 "--residual-std", "0.05", "--gain", "100", "--out", str(out)]) == 0
+    header, cols = read_rows(out)
+    assert header == (["t"] + [f"r{j}" for j in range(1, 8)] + ["contact", "link", "kind", "f1_x", "f1_y", "f1_z",
+                      "f1_x_std", "f1_y_std", "f1_z_std", "rank"])
+    t = numbers(cols["t"])
+    settled = t > 0.6
+    force = np.column_stack([numbers(cols[f"f1_{a}"]) for a in "xyz"])
+    np.testing.assert_allclose(force[settled].mean(axis=0), PUSH, atol=0.01 * np.linalg.norm(PUSH))
+    np.testing.assert_allclose(force[t < 0.29], 0.0, atol=1e-6)
+    contact = numbers(cols["contact"])
+    assert np.all(contact[t < 0.29] == 0) and np.all(contact[settled] == 1)
+    assert {cols["link"][k] for k in np.flatnonzero(settled)} == {"4"}
+    assert {cols["link"][k] for k in np.flatnonzero(t < 0.29)} == {""}
+    assert set(cols["kind"]) <= {"none", "intentional", "collision"}
+    assert cols["kind"][0] == "none"
+    assert set(cols["rank"]) == {"3"}
+    assert np.all(numbers(cols["f1_z_std"]) > 0)
+
+
+def test_estimate_without_contacts_detects_only(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "det.csv"
+    assert main(["estimate", str(log), "--out", str(out), "--tare", "0.2"]) == 0
+    header, cols = read_rows(out)
+    assert header == ["t"] + [f"r{j}" for j in range(1, 8)] + ["contact", "link", "kind"]
+    assert numbers(cols["contact"])[-1] == 1
+
+
+def test_estimate_full_wrench_and_two_contacts(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "two.csv"
+    other = RobotModel("lwr4").update(PAPER_Q, np.zeros(7)).positions[7] + [0.0, 0.0, 0.05]
+    assert main(["estimate", str(log), "--contact", contact_arg(4, PUSH_POINT), "--contact",
+                 contact_arg(7, other), "--full-wrench", "--out", str(out)]) == 0
+    header, cols = read_rows(out)
+    for k in (1, 2):
+        assert all(f"{p}{k}_{a}" in header for p in ("f", "m") for a in "xyz")
+    assert header[-1] == "rank"
+    assert int(cols["rank"][-1]) <= 7  # 12 unknowns, 7 residuals
+
+
+@pytest.mark.parametrize("contact", ["4:1,2", "4", ":1,2,3", "9:0,0,0.5", "lwr_link_9:0,0,1", "4:a,b,c",
+                                     "4:1,2,nan"])
+def test_bad_contact_is_one_line_error(log: Path, tmp_path: Path, contact: str,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["estimate", str(log), "--contact", contact, "--out", str(tmp_path / "x.csv")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("vfsensor estimate: error:") and "\n" not in err
+
+
+def test_bad_residual_std_and_missing_log(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["estimate", str(log), "--residual-std", "-1", "--out", str(tmp_path / "x.csv")]) == 1
+    assert "--residual-std" in capsys.readouterr().err
+    assert main(["estimate", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.csv")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("vfsensor estimate: error:") and "\n" not in err
+    assert main(["estimate", str(log), "--robot", "planar3r", "--out", str(tmp_path / "x.csv")]) == 1
+    assert "joint" in capsys.readouterr().err
+
+
+def test_validate_realistic_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "v.json"
+    assert main(["validate", "--noise", "realistic", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Table I" in text and "Table II" in text and "Table III" in text and "-18.75" in text
+    results = json.loads(out.read_text())
+    assert set(results) == {"table1", "table2", "table3", "planar3r"}
+    for row in results["table1"]:
+        assert abs(row["fz_reduced"] - row["fz_true"]) < 0.01 * abs(row["fz_true"])
+    for row in results["table2"]:
+        assert abs(row["fz_est"] - row["fz_true"]) < 0.01 * abs(row["fz_true"])
