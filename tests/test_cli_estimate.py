@@ -71,7 +71,7 @@ def test_estimate_columns_and_force(log: Path, tmp_path: Path) -> None:
 
 def test_estimate_without_contacts_detects_only(log: Path, tmp_path: Path) -> None:
     out = tmp_path / "det.csv"
-    assert main(["estimate", str(log), "--out", str(out), "--tare", "0.2"]) == 0
+    assert main(["estimate", str(log), "--out", str(out), "--tare", "0.2", "--no-dq"]) == 0
     header, cols = read_rows(out)
     assert header == ["t"] + [f"r{j}" for j in range(1, 8)] + ["contact", "link", "kind"]
     assert numbers(cols["contact"])[-1] == 1

@@ -72,10 +72,10 @@ def run(args: argparse.Namespace) -> None:
                                mode=args.mode, collision_threshold=args.collision_threshold,
                                highpass_cutoff=args.highpass)
     dq = None if args.no_dq else log.dq
-    r = observer.run(log.t, log.q, log.tau, dq, progress=True)
-    if args.tare > 0:
+    if args.tare > 0:  # the residual at rest first: the detector needs its bias from the start
         rest = log.t < log.t[0] + args.tare
-        detector.tare(r[rest])
+        detector.tare(observer.run(log.t[rest], log.q[rest], log.tau[rest], None if dq is None else dq[rest]))
+        observer.reset()
 
     # Contact points: base frame at the first sample -> link frame (kinematics need q only).
     first = robot.update(log.q[0], np.zeros(robot.n))
@@ -85,14 +85,16 @@ def run(args: argparse.Namespace) -> None:
     est = np.full((len(log.t), k, block), np.nan)
     stds = np.full((len(log.t), k, 3), np.nan)
     rank = np.full(len(log.t), np.nan)
+    r = np.zeros((len(log.t), robot.n))
     contact, link, kind = [], [], []
     for i in bar(range(len(log.t)), "estimate", True):
+        r[i] = observer.update(log.t[i], log.q[i], log.tau[i], None if dq is None else dq[i])
         d = detector.update(float(log.t[i]), r[i])
         contact.append(int(d.contact))
         link.append(d.link)
         kind.append(d.kind)
         if k:
-            state = robot.update(log.q[i], np.zeros(robot.n))
+            state = observer.state if observer.state is not None else robot.update(log.q[i], np.zeros(robot.n))
             points = [ContactPoint(j, state.to_world(j, pl)) for j, pl in local]
             e = estimate_forces(state, r[i], points, full_wrench=args.full_wrench, residual_std=std)
             est[i] = e.stacked.reshape(k, block)
