@@ -2,10 +2,14 @@
 the depth image as the non-robot points close to the robot surface, grouped into up to
 two clusters (two hands, or any body parts).
 
-For a cluster found in the depth image, the representative "hand point" is chosen for
-contact localization: the cluster's points nearest the robot (within ``band`` of the
-nearest one, robust to depth noise) are averaged and that average is used as the human
-point whose closest robot-surface point is the contact.
+For a cluster found in the depth image, a representative "hand point" is chosen for
+contact localization, whose closest robot-surface point is the contact. The points of a
+hand nearest the contact are hidden (by the hand itself, or removed with the robot where
+the hand is in front of it), so the nearest visible points lie 2-4 cm off and to one side.
+A palm is locally spherical: a sphere is fitted to the cluster (algebraic least squares,
+one robust refit) and its centre is the representative, as a hand tracker's palm centre
+would be. When the fit is implausible (radius outside ``radius_range``), the mean of the
+points within ``band`` of the nearest one is used instead.
 """
 
 from __future__ import annotations
@@ -70,16 +74,19 @@ class HumanExtractor:
         link_gap: points of one cluster are within this distance of each other [m].
         min_points: smaller clusters are noise.
         max_clusters: at most this many clusters (the two largest) are returned.
-        band: the representative averages the points within ``band`` [m] of the nearest.
+        band: the fallback representative averages the points within ``band`` [m] of the nearest.
+        radius_range: plausible radii [m] of the fitted sphere.
     """
 
-    def __init__(self, surface: RobotSurface, max_distance: float = 0.08, link_gap: float = 0.02,
-                 min_points: int = 15, max_clusters: int = 2, band: float = 0.01) -> None:
+    def __init__(self, surface: RobotSurface, max_distance: float = 0.08, link_gap: float = 0.03,
+                 min_points: int = 15, max_clusters: int = 2, band: float = 0.01,
+                 radius_range: tuple[float, float] = (0.02, 0.15)) -> None:
         if not (max_distance > 0 and link_gap > 0 and min_points >= 1 and max_clusters >= 1 and band >= 0):
             raise InputError("human extraction needs max_distance, link_gap > 0, min_points, max_clusters >= 1, "
                              "band >= 0")
         self.surface, self.max_distance, self.link_gap = surface, max_distance, link_gap
         self.min_points, self.max_clusters, self.band = min_points, max_clusters, band
+        self.radius_range = radius_range
 
     def extract(self, points: Array, placements: tuple[Array, Array]) -> list[HumanCluster]:
         """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements."""
@@ -101,6 +108,30 @@ class HumanExtractor:
             sel = labels == c
             d = dist[sel]
             lo = np.percentile(d, 2.0)  # robust nearest: noisy depths scatter both ways
-            close = d <= lo + self.band
-            out.append(HumanCluster(pts[sel], d, link[sel], pts[sel][close].mean(axis=0)))
+            rep = self.fit_centre(pts[sel])
+            if rep is None:
+                rep = pts[sel][d <= lo + self.band].mean(axis=0)
+            out.append(HumanCluster(pts[sel], d, link[sel], rep))
         return out
+
+    def fit_centre(self, points: Array) -> Array | None:
+        """Centre (3,) [m] of a sphere fitted to ``points`` (N, 3), or None if implausible."""
+        if len(points) < 10:
+            return None
+        centre, radius = _sphere_fit(points)
+        residual = np.abs(np.linalg.norm(points - centre, axis=1) - radius)
+        scale = np.median(residual) / 0.6745 + 1e-6
+        keep = residual < 2.5 * scale  # one robust refit without outliers
+        if keep.sum() >= 10:
+            centre, radius = _sphere_fit(points[keep])
+        lo, hi = self.radius_range
+        return centre if lo <= radius <= hi else None
+
+
+def _sphere_fit(points: Array) -> tuple[Array, float]:
+    """Algebraic least-squares sphere: |p|^2 = 2 c.p + k, radius^2 = k + |c|^2."""
+    A = np.column_stack([2.0 * points, np.ones(len(points))])
+    b = np.einsum("ij,ij->i", points, points)
+    x, *_ = np.linalg.lstsq(A, b, rcond=None)
+    centre = x[:3]
+    return centre, float(np.sqrt(max(x[3] + centre @ centre, 0.0)))

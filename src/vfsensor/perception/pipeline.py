@@ -57,11 +57,13 @@ class DepthPerception:
     """
 
     def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.05,
-                 human_distance: float = 0.08, max_points: int = 6000,
+                 human_distance: float = 0.08, max_points: int = 3000,
                  filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
         self.robot, self.camera = robot, camera
         self.localizer = ContactLocalizer(robot, max_distance)
         self.self_filter = SelfFilter(robot, camera, **(filter_kw or {}))
+        self._cluster_localizer = ContactLocalizer(robot, human_distance + 0.1)  # representatives lie off
+        self._cluster_localizer.surface = self.localizer.surface
         self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
         self.human_distance, self.max_points = human_distance, int(max_points)
         self.last = FrameInfo()
@@ -123,8 +125,11 @@ class DepthPerception:
         t1 = time.perf_counter()
         info.clusters = self.humans.extract(self.candidates(D, info.filter), placements)
         t2 = time.perf_counter()
-        h = np.array([c.representative for c in info.clusters]).reshape(-1, 3)
-        contacts = self.localizer.locate(q, h, placements)
+        # a cluster touches when its nearest points are within max_distance; its representative
+        # (the fitted palm centre) lies farther out
+        touching = [c for c in info.clusters if np.percentile(c.distance, 2.0) <= self.localizer.max_distance]
+        h = np.array([c.representative for c in touching]).reshape(-1, 3)
+        contacts = self._cluster_localizer.locate(q, h, placements)
         t3 = time.perf_counter()
         info.hands = h
         info.timings = {"self_filter": 1e3 * (t1 - t0), "human_extraction": 1e3 * (t2 - t1),
