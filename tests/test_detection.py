@@ -128,10 +128,11 @@ def test_simulated_touches_and_collisions(trial: dict) -> None:
     print("\ndetection trial:", trial)
     assert trial["events"] == 25
     assert trial["missed_detectable"] == 0  # every event the joints can feel is found
-    assert trial["missed"] <= 1
+    assert trial["missed"] <= 2  # a push nearly through the joint axes is absorbed by the structure
     assert trial["false_alarms"] == 0
     assert trial["classification_accuracy"] >= 0.9
     assert trial["touches_as_collision"] == 0
+    assert trial["collisions_as_touch"] <= 1
     assert trial["isolation_lower_bound"] == 1.0  # never a link beyond the true one
     assert trial["isolation_exact"] >= 0.8
     assert trial["delay_collision_ms"][0] < 15.0

@@ -65,9 +65,11 @@ class ContactDetector:
             threshold, in (0, 1]. Default 0.5.
         min_duration: the threshold must be exceeded this long [s] before a contact is
             declared (its onset is still the first crossing). Default 0.004 s.
-        highpass_cutoff: cut-off frequency [Hz] of the classification filter. Default 5 Hz.
+        highpass_cutoff: cut-off frequency [Hz] of the classification filter. Default 15 Hz.
         collision_threshold: norm of the high-pass residual [Nm] above which a contact is
-            a collision. Default 4.0 Nm.
+            a collision. Default 2.0 Nm. At the cut-off's time constant tau = 1/(2 pi f_c)
+            a smooth push reads about tau * d|r|/dt, so with the defaults a touch whose
+            residual grows faster than ~190 Nm/s counts as a collision.
         isolation_threshold: per-joint level [Nm] (scalar or (n,)) of a significant residual
             for isolation. Default (None): automatic, the joint thresholds in ``"joint"``
             mode, ``0.5 * threshold`` per joint in ``"norm"`` mode; after ``tare`` it
@@ -79,7 +81,7 @@ class ContactDetector:
 
     def __init__(self, n: int, threshold: float | np.ndarray = 1.0, mode: str = "norm",
                  release_ratio: float = 0.5, min_duration: float = 0.004,
-                 highpass_cutoff: float = 5.0, collision_threshold: float = 4.0,
+                 highpass_cutoff: float = 15.0, collision_threshold: float = 2.0,
                  isolation_threshold: float | np.ndarray | None = None,
                  isolation_sigma: float = 6.0, isolation_floor: float = 0.05) -> None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:

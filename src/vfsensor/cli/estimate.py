@@ -35,9 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="residual noise std [Nm], one or n values: adds f{k}_x_std.. columns when > 0")
     p.add_argument("--threshold", type=float, default=1.0, help="detection threshold r_t [Nm] (default 1.0)")
     p.add_argument("--mode", choices=MODES, default="norm", help="threshold the residual norm or each joint")
-    p.add_argument("--collision-threshold", type=float, default=4.0,
-                   help="high-pass residual norm [Nm] above which a contact is a collision (default 4.0)")
-    p.add_argument("--highpass", type=float, default=5.0, help="classification high-pass cut-off [Hz] (default 5)")
+    p.add_argument("--collision-threshold", type=float, default=2.0,
+                   help="high-pass residual norm [Nm] above which a contact is a collision (default 2.0)")
+    p.add_argument("--highpass", type=float, default=15.0, help="classification high-pass cut-off [Hz] (default 15)")
     p.add_argument("--tare", type=float, default=0.0, metavar="SECONDS",
                    help="tare the detector on the first SECONDS of the log (robot at rest, untouched)")
     p.add_argument("--out", required=True, help="output CSV")
