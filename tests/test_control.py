@@ -233,7 +233,8 @@ def test_single_contact_return_is_smooth(single: Run) -> None:
     start = single.pc[k0][3] - single.pd[k0][3]
     along = [(single.pc[k][3] - single.pd[k][3]) @ start / np.linalg.norm(start)
              for k in single.ticks(SINGLE_OFF, SINGLE_END) if 3 in single.pc[k]]
-    assert min(along) > -1e-3 and np.all(np.diff(along) < 1e-4)
+    # (3e-4 m: the servo's own compliance springs back by ~0.1 mm when the push vanishes)
+    assert min(along) > -1e-3 and np.all(np.diff(along) < 3e-4)
 
 
 # -- double contact (eq. (16)) ----------------------------------------------------------------

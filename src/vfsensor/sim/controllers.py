@@ -27,12 +27,14 @@ class JointTracker:
     Args:
         trajectory: t [s] -> (q_d [rad], dq_d [rad/s], ddq_d [rad/s^2]), each (n,).
         natural_frequency: w [rad/s], the closed-loop bandwidth of every joint.
+        integral: False for a critically damped PD (double pole at -w), which gives a little
+            under a steady load but does not wind up when the load goes.
     """
 
-    def __init__(self, trajectory: Trajectory, natural_frequency: float = 60.0) -> None:
+    def __init__(self, trajectory: Trajectory, natural_frequency: float = 60.0, integral: bool = True) -> None:
         self.trajectory = trajectory
         w = natural_frequency
-        self.kd, self.kp, self.ki = 3 * w, 3 * w * w, w**3
+        self.kd, self.kp, self.ki = (3 * w, 3 * w * w, w**3) if integral else (2 * w, w * w, 0.0)
         self._integral: Array | None = None
         self._last: float | None = None
 
@@ -71,21 +73,23 @@ class VelocityServo:
 
     Every ``period`` the command dq_cmd is read from ``command(world)`` (an outer loop,
     e.g. admittance control at 5 ms); the reference q_ref integrates it, and a stiff
-    computed-torque servo at the world's sample rate tracks (q_ref, dq_cmd).
+    computed-torque PD servo (``JointTracker`` without integral action, so that a released
+    push does not make it overshoot) tracks (q_ref, dq_cmd) at the world's sample rate.
 
     Args:
         q0: initial reference [rad], (n,).
         command: world -> commanded joint velocity [rad/s], (n,); called every period.
         period: outer-loop cycle [s].
-        natural_frequency: servo bandwidth [rad/s].
+        natural_frequency: servo bandwidth w [rad/s].
     """
 
     def __init__(self, q0: Any, command: Callable[[World], Array], period: float = 5e-3,
-                 natural_frequency: float = 60.0) -> None:
+                 natural_frequency: float = 100.0) -> None:
         self.q_ref = vector(q0, len(np.atleast_1d(q0)), "q0").copy()
         self.command, self.period = command, float(positive(period, 1, "period")[0])
-        self.kp, self.kd = natural_frequency**2, 2 * natural_frequency
         self.dq_cmd = np.zeros_like(self.q_ref)
+        self.servo = JointTracker(lambda t: (self.q_ref, self.dq_cmd, np.zeros_like(self.q_ref)),
+                                  natural_frequency, integral=False)
         self._next = 0.0
         self._last: float | None = None
 
@@ -97,5 +101,4 @@ class VelocityServo:
         if t >= self._next - 1e-12:
             self.dq_cmd = vector(self.command(world), world.n, "commanded joint velocity")
             self._next += self.period
-        acc = self.kd * (self.dq_cmd - world.dq) + self.kp * (self.q_ref - world.q)
-        return world.mass_matrix() @ acc + world.bias()
+        return self.servo(world)
