@@ -1,0 +1,150 @@
+"""Figures and scores of the control experiments (the paper's Figs. 11 and 13)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from numpy.typing import NDArray
+
+from vfsensor.sim.experiments import Run
+
+Array = NDArray[np.float64]
+CONTACT_FORCE = 2.0  # [N] a hand is scored as in contact above this true force
+
+
+def _in_contact(run: Run, label: str) -> NDArray[np.bool_]:
+    return np.linalg.norm(run.array("true_force", label), axis=1) > CONTACT_FORCE
+
+
+def force_errors(run: Run, reference: str = "true_force") -> tuple[Array, float]:
+    """Force error norms [N] over the samples in contact, and the peak true force [N].
+
+    ``reference``: "true_force", or "seen_force" for the part of it the residual can see
+    (the estimate can recover no more: the rest does no work on the joints).
+    """
+    errors, peak = [], 0.0
+    for hand in run.hands:
+        mask = _in_contact(run, hand.label)
+        true, est = run.array(reference, hand.label), run.array("force", hand.label)
+        if reference != "true_force":
+            mask &= np.isfinite(true).all(axis=1)
+        est = np.where(np.isnan(est), 0.0, est)  # a contact not reported counts as zero force
+        errors.append(np.linalg.norm(est[mask] - true[mask], axis=1))
+        peak = max(peak, float(np.linalg.norm(run.array("true_force", hand.label), axis=1).max()))
+    return np.concatenate(errors), peak
+
+
+def localization_errors(run: Run) -> Array:
+    """Distances [m] between located and true contact points, samples in contact."""
+    out = []
+    for hand in run.hands:
+        mask = _in_contact(run, hand.label)
+        d = np.linalg.norm(run.array("point", hand.label) - run.array("true_point", hand.label), axis=1)[mask]
+        out.append(d[np.isfinite(d)])
+    return np.concatenate(out)
+
+
+def single_scores(run: Run, k_p: float = 350.0) -> dict[str, float]:
+    """Return and balance figures of the single-contact experiment."""
+    hand = run.hands[0]
+    t, err, true = run.array("t"), run.array("error", hand.label), run.array("true_force", hand.label)
+    steady = (t > hand.end - 0.6) & (t < hand.end - 0.35)  # the force has been flat for > 1.5 s
+    # at equilibrium the virtual spring holds the human force: |p_c - p_d| = |F| / k_p
+    spring = np.linalg.norm(err[steady], axis=1)
+    expected = np.linalg.norm(true[steady], axis=1) / k_p
+    moved = err[steady].mean(axis=0)
+    q_d = run.q_d if run.q_d is not None else run.array("q")[0]
+    return {
+        "return_error_mm": float(np.linalg.norm(err[-1]) * 1e3),
+        "posture_error_rad": float(np.abs(run.array("q")[-1] - q_d).max()),
+        "steady_error_pct": float(np.abs(spring - expected).mean() / expected.mean() * 100),
+        "displacement_mm": float(np.linalg.norm(moved) * 1e3),
+        "displacement_alignment": float(moved @ true[steady].mean(axis=0)
+                                        / (np.linalg.norm(moved) * np.linalg.norm(true[steady].mean(axis=0)))),
+    }
+
+
+def _smooth(x: Array, samples: int) -> Array:
+    """Moving average over ``samples`` rows (NaN-free input)."""
+    kernel = np.ones(samples) / samples
+    return np.column_stack([np.convolve(x[:, j], kernel, mode="same") for j in range(x.shape[1])])
+
+
+def double_scores(run: Run, k_p: float = 350.0) -> dict[str, float]:
+    """How much the first contact point moves when the second comes and goes (eq. (16)).
+
+    ``first_contact_shift_mm``: the largest displacement of the first contact point, from
+    0.3 s before to 1 s after the second contact starts and ends (and before the first
+    hand lets go), away from the equilibrium
+    its own estimated force sets (p_c - p_d = F1^ / k_p): what the second task disturbs.
+    ``first_contact_raw_shift_mm``: the plain displacement over the same windows, which also
+    holds the change of the first hand's own force meanwhile.
+    """
+    first, second = run.hands
+    t, err = run.array("t"), run.array("error", first.label)
+    force = np.nan_to_num(run.array("force", first.label))
+    offset = err - _smooth(force, 50) / k_p
+    shifts, raw = [], []
+    last = first.end - 0.35  # before the first hand starts letting go
+    for event in (second.start, second.end):
+        window = (t >= event - 0.3) & (t <= min(event + 1.0, last))
+        ref = np.searchsorted(t, event - 0.3)
+        shifts.append(float(np.nanmax(np.linalg.norm(offset[window] - offset[ref], axis=1))))
+        raw.append(float(np.nanmax(np.linalg.norm(err[window] - err[ref], axis=1))))
+    return {"first_contact_shift_mm": max(shifts) * 1e3, "first_contact_raw_shift_mm": max(raw) * 1e3,
+            "first_contact_return_error_mm": float(np.linalg.norm(err[-1]) * 1e3)}
+
+
+def summary(single: Run, double: Run) -> dict[str, Any]:
+    """The demo's summary.json."""
+    errors, peaks = zip(*(force_errors(r) for r in (single, double)))
+    rms = [float(np.sqrt(np.mean(e**2)) / p * 100) for e, p in zip(errors, peaks)]
+    seen = np.concatenate([force_errors(r, "seen_force")[0] for r in (single, double)])
+    loc = np.concatenate([localization_errors(single), localization_errors(double)])
+    return {
+        "single": single_scores(single) | {"force_rms_error_pct": rms[0]},
+        "double": double_scores(double) | {"force_rms_error_pct": rms[1]},
+        "force_rms_error_pct": float(np.sqrt(np.mean(np.concatenate(errors) ** 2)) / max(peaks) * 100),
+        "force_rms_error_observable_pct": float(np.sqrt(np.mean(seen**2)) / max(peaks) * 100),
+        "localization_median_mm": float(np.median(loc) * 1e3) if loc.size else float("nan"),
+        "localization_p95_mm": float(np.percentile(loc, 95) * 1e3) if loc.size else float("nan"),
+    }
+
+
+def _xyz(ax: Any, t: Array, values: Array, style: str = "-", label: str = "") -> None:
+    for j, (name, color) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
+        ax.plot(t, values[:, j], style, color=color, lw=1.2, label=f"{label}{name}")
+
+
+def plot_run(run: Run, path: Path, title: str) -> Path:
+    """Residual, estimated vs true force per contact, contact-point position error."""
+    t = run.array("t")
+    rows = 2 + len(run.hands)
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, constrained_layout=True)
+    axes[0].plot(t, run.array("residual"), lw=1)
+    axes[0].plot(t, run.array("tau_ext"), "k:", lw=0.6)
+    axes[0].set_ylabel("residual r [Nm]")
+    axes[0].legend([f"r{j + 1}" for j in range(run.array("residual").shape[1])] + ["true"], ncol=8,
+                   fontsize=7, loc="upper right")
+    for k, hand in enumerate(run.hands):
+        ax = axes[1 + k]
+        _xyz(ax, t, run.array("force", hand.label), "-", "F^")
+        _xyz(ax, t, run.array("true_force", hand.label), "--", "F")
+        ax.set_ylabel(f"F{k + 1}, link {hand.link} [N]")
+        ax.legend(ncol=6, fontsize=7, loc="upper right")
+    for k, hand in enumerate(run.hands):
+        err = run.array("error", hand.label) * 1e3
+        _xyz(axes[-1], t, err, "-" if k == 0 else "--", f"c{k + 1} ")
+    axes[-1].set_ylabel("p_c - p_d [mm]")
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].legend(ncol=6, fontsize=7, loc="upper right")
+    fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
