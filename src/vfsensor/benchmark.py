@@ -91,6 +91,7 @@ def _estimation_figures(robot: RobotModel) -> dict[str, Any]:
     try:
         r = obs.update(1e6, q, tau, np.zeros(robot.n))
         state = obs.state
+        assert state is not None
         point = state.positions[4] + np.array([0.0, 0.0, 0.02])
         contact = est.ContactPoint(4, point) if hasattr(est, "ContactPoint") else (4, point)
         call = lambda: estimate_forces(state, r, [contact])  # noqa: E731

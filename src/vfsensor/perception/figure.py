@@ -46,8 +46,8 @@ def plot_perception(path: str | Path, camera: DepthCamera, depth: Any, info: Fra
     overlay = np.zeros((*camera.shape, 4))
     overlay[robot] = (0.55, 0.55, 0.55, 0.85)  # the filtered robot, in grey
     ax.imshow(overlay, interpolation="nearest")
-    for c in info.clusters:
-        uv, _ = camera.project(c.points)
+    for cluster in info.clusters:
+        uv, _ = camera.project(cluster.points)
         ax.scatter(uv[:, 0], uv[:, 1], s=2, c="orange", alpha=0.6, linewidths=0)
     for i, c in enumerate(contacts):
         colour = CONTACT_COLOURS[i % len(CONTACT_COLOURS)]

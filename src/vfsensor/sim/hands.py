@@ -79,7 +79,8 @@ class Hand:
             reset, fixed to the link; tangential to the surface for a true slide). Default none.
         radius: palm sphere radius [m]; mass: hand mass [kg].
         forearm: add a forearm capsule (seen by the camera, no contact) behind the palm.
-        stiffness: position spring [N/m] of approach, withdrawal and the lateral hold.
+        stiffness: position spring [N/m] of approach and withdrawal; the lateral hold while
+            pressing is 5 times stiffer (critically damped).
         label: prefix of the truth columns and of the MuJoCo names.
     """
 
@@ -180,8 +181,10 @@ class Hand:
             e = line - x
             lateral = e - (e @ self.direction) * self.direction
             v_lat = v - (v @ self.direction) * self.direction
-            f = float(self.force_fn(t)) * self.direction + self.stiffness * lateral - self.damping * v_lat \
-                - 0.5 * self.damping * (v @ self.direction) * self.direction
+            # stiff across d: the palm drags the skin along against friction when sliding
+            k_lat = 5.0 * self.stiffness
+            f = float(self.force_fn(t)) * self.direction + k_lat * lateral \
+                - 2.0 * np.sqrt(k_lat * self.mass) * v_lat - 0.5 * self.damping * (v @ self.direction) * self.direction
         else:
             f = self.stiffness * (self.target(world, t) - x) - self.damping * v
         d.qfrc_applied[self.vadr: self.vadr + 3] += f
