@@ -342,7 +342,11 @@ def format_tables(results: dict) -> str:
                      f"{ours['fz_est']:7.2f} {_dev(ours['fz_est'], ours['fz_true'])} | "
                      f"{paper['fz_est']:7.2f} {_dev(paper['fz_est'], paper['fz_true'])}")
     t3, p3 = results["table3"], PAPER["table3"]
+    point, mean_point = table3_contact()
     lines += ["", "Table III: push on link 6, true point vs mean of 10 surface points within 10 cm [N]",
+              f"(q = {np.round(TABLE3_Q, 3).tolist()}, push {TABLE3_FORCE.tolist()} N at "
+              f"{np.round(point, 3).tolist()} m; mean point {np.round(mean_point, 3).tolist()} m, "
+              f"{np.linalg.norm(mean_point - point) * 100:.1f} cm away; paper: 4.6 cm)",
               "comp  true point  mean point  error   | paper: true point  mean point  error"]
     for j, axis in enumerate("xyz"):
         a, b = t3["f_true_point"][j], t3["f_mean_point"][j]
