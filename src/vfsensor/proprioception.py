@@ -65,7 +65,11 @@ class ProprioceptiveLocalizer:
             levers = points - state.positions[i]
             # J_L,c = J_v - S(lever) J_w for every candidate at once: (m, 3, n)
             jl = J[None, :3, :] - np.cross(levers[:, :, None], J[None, 3:, :], axis=1)
-            fits = np.array([np.linalg.norm(r - Jc.T @ np.linalg.lstsq(Jc.T, r, rcond=1e-9)[0]) for Jc in jl])
+            # least squares min_F ||r - J^T F|| for all candidates at once (normal equations,
+            # regularized a hair so rank-deficient links solve too)
+            A = jl @ jl.transpose(0, 2, 1) + 1e-9 * np.eye(3)
+            F = np.linalg.solve(A, (jl @ r)[:, :, None])[:, :, 0]
+            fits = np.linalg.norm(r[None, :] - np.einsum("mkn,mk->mn", jl, F), axis=1)
             good = np.flatnonzero(fits <= fits.min() + self.tolerance)
             centre = points[good].mean(axis=0)
             k = good[np.argmin(np.linalg.norm(points[good] - centre, axis=1))]

@@ -92,11 +92,14 @@ class VirtualForceSensor:
         max_distance: a hand farther than this from the surface [m] is not touching.
         observable_level: a force direction counts as observed when the observable
             projector's block of the contact has an eigenvalue above this level there.
+        relocate_period: how often [s] a contact located from the residual alone is located
+            again while it lasts.
     """
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera | None = None, gain: Any = 50.0,
                  detector: ContactDetector | None = None, friction: JointFriction | None = None,
-                 residual_std: float = 0.05, max_distance: float = 0.05, observable_level: float = 0.5) -> None:
+                 residual_std: float = 0.05, max_distance: float = 0.05, observable_level: float = 0.5,
+                 relocate_period: float = 0.05) -> None:
         self.robot = RobotModel.load(robot)
         self.observer = MomentumObserver(self.robot, gain, friction)
         self.detector = detector or ContactDetector(self.robot.n)
@@ -109,6 +112,7 @@ class VirtualForceSensor:
 
             self.perception = DepthPerception(self.robot, camera, max_distance=max_distance)
         self.residual_std, self.observable_level = residual_std, observable_level
+        self.relocate_period = relocate_period
         self.reset()
 
     def reset(self) -> None:
@@ -116,6 +120,7 @@ class VirtualForceSensor:
         self.observer.reset()
         self.detector.reset()
         self._seen: list[tuple[int, Array, str]] = []  # located contacts in link frames
+        self._relocate = -np.inf
 
     def tare(self, residuals: Any) -> None:
         """Record the residual bias from (N, n) samples at rest with nothing touching."""
@@ -139,13 +144,12 @@ class VirtualForceSensor:
             return Estimate(float(t), residual, detection)
         self._look(state, depth, hands)
         if not detection.contact:
+            if self._seen and self._seen[0][2] == "residual":
+                self._seen = []  # a residual-located contact ends with the contact
             return Estimate(float(t), residual, detection, state=state)
+        if not self._seen or (self._seen[0][2] == "residual" and t >= self._relocate):
+            self._from_residual(t, state, residual, detection)
         located = [(link, state.to_world(link, local), source) for link, local, source in self._seen]
-        if not located and detection.link is not None:
-            if self.fallback is None:
-                self.fallback = ProprioceptiveLocalizer(self.robot)
-            link, point, _ = self.fallback.locate(state, residual, detection.link)
-            located = [(link, point, "residual")]
         if not located:
             return Estimate(float(t), residual, detection, state=state)
         points = [ContactPoint(link, point) for link, point, _ in located]
@@ -158,6 +162,17 @@ class VirtualForceSensor:
             kind = detection.kind if detection.kind != "none" else "intentional"
             contacts.append(EstimatedContact(link, point, forces.forces[k], std[k], kind, dims, source))
         return Estimate(float(t), residual, detection, contacts, forces, state)
+
+    def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
+        """No camera or tracker contact: locate from the residual (refreshed every
+        ``relocate_period``, the point carried on its link in between)."""
+        if detection.link is None:
+            return
+        if self.fallback is None:
+            self.fallback = ProprioceptiveLocalizer(self.robot)
+        link, point, _ = self.fallback.locate(state, residual, detection.link)
+        self._seen = [(link, state.to_local(link, point), "residual")]
+        self._relocate = t + self.relocate_period
 
     def _look(self, state: ModelState, depth: Any, hands: Any) -> None:
         """Refresh the located contacts from a new camera frame or tracker reading."""
