@@ -7,8 +7,12 @@ contact localization, whose closest robot-surface point is the contact. The poin
 hand nearest the contact are hidden (by the hand itself, or removed with the robot where
 the hand is in front of it), so the nearest visible points lie 2-4 cm off and to one side.
 A palm is locally spherical: a sphere is fitted to the cluster (algebraic least squares,
-one robust refit) and its centre is the representative, as a hand tracker's palm centre
-would be. When the fit is implausible (radius outside ``radius_range``), the mean of the
+one robust refit, then Gauss-Newton on the geometric distances) and its centre is the
+representative, as a hand tracker's palm centre would be. Seen from one side through
+noisy depth, a free radius and the centre's position along the view ray are nearly
+interchangeable (the fit comes out small and too close to the camera); a nominal palm
+radius (``palm_radius``, default 4.5 cm) removes that ambiguity and is the default.
+When the fit is implausible (free radius outside ``radius_range``), the mean of the
 points within ``band`` of the nearest one is used instead.
 """
 
@@ -75,18 +79,19 @@ class HumanExtractor:
         min_points: smaller clusters are noise.
         max_clusters: at most this many clusters (the two largest) are returned.
         band: the fallback representative averages the points within ``band`` [m] of the nearest.
-        radius_range: plausible radii [m] of the fitted sphere.
+        radius_range: plausible radii [m] of the freely fitted sphere.
+        palm_radius: nominal palm radius [m] for the fit, or None to fit the radius too.
     """
 
     def __init__(self, surface: RobotSurface, max_distance: float = 0.08, link_gap: float = 0.03,
                  min_points: int = 15, max_clusters: int = 2, band: float = 0.01,
-                 radius_range: tuple[float, float] = (0.02, 0.15)) -> None:
+                 radius_range: tuple[float, float] = (0.02, 0.15), palm_radius: float | None = 0.045) -> None:
         if not (max_distance > 0 and link_gap > 0 and min_points >= 1 and max_clusters >= 1 and band >= 0):
             raise InputError("human extraction needs max_distance, link_gap > 0, min_points, max_clusters >= 1, "
                              "band >= 0")
         self.surface, self.max_distance, self.link_gap = surface, max_distance, link_gap
         self.min_points, self.max_clusters, self.band = min_points, max_clusters, band
-        self.radius_range = radius_range
+        self.radius_range, self.palm_radius = radius_range, palm_radius
 
     def extract(self, points: Array, placements: tuple[Array, Array]) -> list[HumanCluster]:
         """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements."""
@@ -123,9 +128,29 @@ class HumanExtractor:
         scale = np.median(residual) / 0.6745 + 1e-6
         keep = residual < 2.5 * scale  # one robust refit without outliers
         if keep.sum() >= 10:
-            centre, radius = _sphere_fit(points[keep])
+            points = points[keep]
+            centre, radius = _sphere_fit(points)
         lo, hi = self.radius_range
-        return centre if lo <= radius <= hi else None
+        if not lo <= radius <= hi:
+            return None
+        return _geometric_fit(points, centre, radius, self.palm_radius)
+
+
+def _geometric_fit(points: Array, centre: Array, radius: float, fixed: float | None, steps: int = 10) -> Array:
+    """Gauss-Newton on the distances |p - c| - r, r fixed to ``fixed`` when given; returns c."""
+    r = radius if fixed is None else fixed
+    for _ in range(steps):
+        v = points - centre
+        dist = np.linalg.norm(v, axis=1)
+        u = v / np.maximum(dist, 1e-9)[:, None]
+        J = -u if fixed is not None else np.column_stack([-u, -np.ones(len(points))])
+        step, *_ = np.linalg.lstsq(J, r - dist, rcond=None)
+        centre = centre + step[:3]
+        if fixed is None:
+            r += float(step[3])
+        if np.linalg.norm(step[:3]) < 1e-6:
+            break
+    return centre
 
 
 def _sphere_fit(points: Array) -> tuple[Array, float]:

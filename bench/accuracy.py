@@ -1,0 +1,86 @@
+"""Localization accuracy and self-filter quality on simulated noisy Kinect frames.
+
+``python bench/accuracy.py [EPISODES] [--figure DIR]``: EPISODES (default 10) episodes of
+1.5 s each with one hand, and as many with two hands, touching random points of links
+3..7; contact point error against MuJoCo's true contact point (median, 95th percentile),
+link right, with tracker hands (exact palm centres, and with 5 mm of tracker noise) and
+with hands found in the depth image (nominal palm radius 4.5 cm = the simulated palm's,
+a wrong nominal 4.0 cm, and a free radius); robot pixels left and hand pixels removed by
+the self-filter (segmentation as ground truth).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from vfsensor.model import RobotModel
+from vfsensor.perception.figure import plot_perception
+from vfsensor.perception.pipeline import DepthPerception
+from vfsensor.sim.hands import simulate_touches
+
+
+def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -> dict[str, float]:
+    robot = RobotModel("lwr4")
+    frames = simulate_touches(seed=seed, duration=1.5 * episodes, hands=hands, progress=True)
+    perception = DepthPerception(robot, frames[0].camera)
+    variants = {"depth_palm40mm": DepthPerception(robot, frames[0].camera, human_kw={"palm_radius": 0.04}),
+                "depth_free_radius": DepthPerception(robot, frames[0].camera, human_kw={"palm_radius": None})}
+    rng = np.random.default_rng(seed)
+    keys = ("tracker", "tracker_noise5mm", "depth", *variants)
+    err: dict[str, list[float]] = {k: [] for k in keys}
+    link: dict[str, list[bool]] = {k: [] for k in keys}
+    pixels = np.zeros(4)
+    drawn = False
+    for f in frames:
+        tracked = perception.process(f.q, f.depth, f.hands)
+        noisy_hands = f.hands + rng.normal(0.0, 0.005, f.hands.shape)
+        tracked_noisy = perception.process(f.q, f.depth, noisy_hands)
+        others = {k: p.process(f.q, f.depth) for k, p in variants.items()}
+        found = perception.process(f.q, f.depth)
+        mask = perception.last.filter.robot
+        robot_px, hand_px = (f.link >= 0) & (f.depth > 0), (f.hand > 0) & (f.depth > 0)
+        pixels += [(robot_px & ~mask).sum(), robot_px.sum(), (hand_px & mask).sum(), hand_px.sum()]
+        touching = np.flatnonzero(f.truth_link > 0)
+        for k in touching:
+            truth = f.truth_point[k]
+            for key, contacts, hand in (("tracker", tracked, f.hands[k]), ("tracker_noise5mm", tracked_noisy,
+                                                                           noisy_hands[k])):
+                mine = [c for c in contacts if np.array_equal(c.source, hand)]
+                err[key].append(np.linalg.norm(mine[0].point - truth) if mine else np.inf)
+                link[key].append(bool(mine) and mine[0].link == f.truth_link[k])
+            for key, contacts in (("depth", found), *others.items()):
+                near = min(contacts, key=lambda c: np.linalg.norm(c.point - truth)) if contacts else None
+                err[key].append(np.linalg.norm(near.point - truth) if near else np.inf)
+                link[key].append(near is not None and near.link == f.truth_link[k])
+        if figure is not None and not drawn and len(touching) == hands and f.t % 1.5 > 0.8:
+            plot_perception(figure / f"perception_{hands}hand.png", f.camera, f.depth, perception.last, found,
+                            truth=f.truth_point,
+                            title=f"{hands} hand(s): robot filtered (grey), human points (orange), "
+                                  "contacts (o), truth (x)")
+            drawn = True
+    perception.close()
+    for p in variants.values():
+        p.close()
+    out: dict[str, float] = {"frames": len(frames), "contacts": len(err["tracker"])}
+    for key in keys:
+        e = np.array(err[key])
+        out |= {f"{key}_median_mm": 1e3 * float(np.median(e)), f"{key}_p95_mm": 1e3 * float(np.percentile(e, 95)),
+                f"{key}_link_right": float(np.mean(link[key]))}
+    out |= {"robot_pixels_unfiltered_pct": 100 * pixels[0] / pixels[1],
+            "hand_pixels_removed_pct": 100 * pixels[2] / pixels[3]}
+    return out
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    fig_dir = Path(sys.argv[sys.argv.index("--figure") + 1]) if "--figure" in sys.argv else None
+    if fig_dir is not None:
+        args = [a for a in args if a != str(fig_dir)]
+        fig_dir.mkdir(parents=True, exist_ok=True)
+    episodes = int(args[0]) if args else 10
+    results = {f"{h}_hand": evaluate(h, episodes, seed=100 + h, figure=fig_dir) for h in (1, 2)}
+    print(json.dumps(results, indent=2))
