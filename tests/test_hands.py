@@ -27,7 +27,7 @@ def run():
 
 
 def test_force_follows_profile(run) -> None:
-    _, hand, side, c = run
+    _, hand, _, c = run
     t = c["t"]
     for lo, hi, f in ((0.6, 0.78, 8.0), (1.0, 1.18, 12.0)):
         sel = (t > lo) & (t < hi)

@@ -58,7 +58,7 @@ def test_localizer_vs_algorithm1(lwr4: RobotModel, dense) -> None:
     fast, alg1 = ContactLocalizer(lwr4), Algorithm1Localizer(lwr4, spacing=0.005)
     rng = np.random.default_rng(2)
     q = rng.uniform(lwr4.lower, lwr4.upper) * 0.5
-    R, p = lwr4.link_placements(q)
+    _, p = lwr4.link_placements(q)
     # hands 1..4 cm off the surface of links 3..7 along the normal
     seeds = p[rng.integers(3, 8, 60)] + rng.normal(0, 0.05, (60, 3))
     hit = surface.query(q, seeds)

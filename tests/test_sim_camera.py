@@ -50,7 +50,7 @@ def test_robot_pixels_lie_on_the_robot_surface(scene) -> None:
 
 
 def test_noise_grows_with_depth_squared(scene) -> None:
-    _, _, cam, frame = scene
+    _, _, _, frame = scene
     both = (frame.clean > 0) & (frame.depth > 0)
     err = (frame.depth - frame.clean)[both]
     z = frame.clean[both]
