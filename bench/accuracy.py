@@ -34,6 +34,7 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
     err: dict[str, list[float]] = {k: [] for k in keys}
     link: dict[str, list[bool]] = {k: [] for k in keys}
     pixels = np.zeros(4)
+    false = {k: 0 for k in keys}  # reported contacts with no true contact within 3 cm
     drawn = False
     for f in frames:
         tracked = perception.process(f.q, f.depth, f.hands)
@@ -45,6 +46,10 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
         robot_px, hand_px = (f.link >= 0) & (f.depth > 0), (f.hand > 0) & (f.depth > 0)
         pixels += [(robot_px & ~mask).sum(), robot_px.sum(), (hand_px & mask).sum(), hand_px.sum()]
         touching = np.flatnonzero(f.truth_link > 0)
+        true_points = f.truth_point[touching]
+        for key, contacts in (("tracker", tracked), ("tracker_noise5mm", tracked_noisy), ("depth", found),
+                              *others.items()):
+            false[key] += sum(not np.any(np.linalg.norm(true_points - c.point, axis=1) < 0.03) for c in contacts)
         for k in touching:
             truth = f.truth_point[k]
             for key, contacts, hand in (("tracker", tracked, f.hands[k]), ("tracker_noise5mm", tracked_noisy,
@@ -68,8 +73,10 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
     out: dict[str, float] = {"frames": len(frames), "contacts": len(err["tracker"])}
     for key in keys:
         e = np.array(err[key])
-        out |= {f"{key}_median_mm": 1e3 * float(np.median(e)), f"{key}_p95_mm": 1e3 * float(np.percentile(e, 95)),
-                f"{key}_link_right": float(np.mean(link[key]))}
+        out |= {f"{key}_median_mm": 1e3 * float(np.median(e)),
+                f"{key}_p95_mm": 1e3 * float(np.percentile(e, 95, method="nearest")),
+                f"{key}_link_right": float(np.mean(link[key])), f"{key}_missed": float(np.mean(~np.isfinite(e))),
+                f"{key}_false_contacts_per_frame": false[key] / len(frames)}
     out |= {"robot_pixels_unfiltered_pct": 100 * pixels[0] / pixels[1],
             "hand_pixels_removed_pct": 100 * pixels[2] / pixels[3]}
     return out

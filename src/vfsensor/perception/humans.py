@@ -61,12 +61,15 @@ class HumanCluster:
         distance: (N,) their distances to the robot surface [m].
         link: (N,) the link nearest each point.
         representative: (3,) the point used for contact localization [m].
+        gap: estimated gap [m] between the human surface and the robot (the fitted palm's
+            distance to the surface; without a fit, the nearest points' distance).
     """
 
     points: Array
     distance: Array
     link: NDArray[np.intp]
     representative: Array
+    gap: float
 
 
 class HumanExtractor:
@@ -113,14 +116,17 @@ class HumanExtractor:
             sel = labels == c
             d = dist[sel]
             lo = np.percentile(d, 2.0)  # robust nearest: noisy depths scatter both ways
-            rep = self.fit_centre(pts[sel])
-            if rep is None:
-                rep = pts[sel][d <= lo + self.band].mean(axis=0)
-            out.append(HumanCluster(pts[sel], d, link[sel], rep))
+            fit = self.fit_centre(pts[sel])
+            if fit is None:
+                rep, gap = pts[sel][d <= lo + self.band].mean(axis=0), float(lo)
+            else:
+                rep = fit[0]
+                gap = float(self.surface.query(None, rep, placements).distance[0]) - fit[1]
+            out.append(HumanCluster(pts[sel], d, link[sel], rep, gap))
         return out
 
-    def fit_centre(self, points: Array) -> Array | None:
-        """Centre (3,) [m] of a sphere fitted to ``points`` (N, 3), or None if implausible."""
+    def fit_centre(self, points: Array) -> tuple[Array, float] | None:
+        """Centre (3,) and radius [m] of a sphere fitted to ``points`` (N, 3), or None if implausible."""
         if len(points) < 10:
             return None
         centre, radius = _sphere_fit(points)
@@ -136,8 +142,9 @@ class HumanExtractor:
         return _geometric_fit(points, centre, radius, self.palm_radius)
 
 
-def _geometric_fit(points: Array, centre: Array, radius: float, fixed: float | None, steps: int = 10) -> Array:
-    """Gauss-Newton on the distances |p - c| - r, r fixed to ``fixed`` when given; returns c."""
+def _geometric_fit(points: Array, centre: Array, radius: float, fixed: float | None,
+                   steps: int = 10) -> tuple[Array, float]:
+    """Gauss-Newton on the distances |p - c| - r, r fixed to ``fixed`` when given; returns (c, r)."""
     r = radius if fixed is None else fixed
     for _ in range(steps):
         v = points - centre
@@ -150,7 +157,7 @@ def _geometric_fit(points: Array, centre: Array, radius: float, fixed: float | N
             r += float(step[3])
         if np.linalg.norm(step[:3]) < 1e-6:
             break
-    return centre
+    return centre, r
 
 
 def _sphere_fit(points: Array) -> tuple[Array, float]:

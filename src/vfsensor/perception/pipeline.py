@@ -49,15 +49,17 @@ class DepthPerception:
     Args:
         robot: the robot model.
         camera: the calibrated depth camera.
-        max_distance: a hand / human point farther than this from the surface [m] is no contact.
+        max_distance: a tracked hand (a palm centre, a palm radius of about 4.5 cm off the
+            surface when touching) farther than this from the surface [m] is no contact.
+        contact_gap: a human cluster touches when its estimated gap to the robot is below this [m].
         human_distance: non-robot points closer than this to the robot surface [m] are human.
         max_points: at most this many candidate points are examined (evenly subsampled).
         filter_kw: options of ``SelfFilter`` (margin, sigma_coef, k_sigma, ...).
         human_kw: options of ``HumanExtractor`` (link_gap, min_points, band, ...).
     """
 
-    def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.05,
-                 human_distance: float = 0.08, max_points: int = 3000,
+    def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.07,
+                 contact_gap: float = 0.012, human_distance: float = 0.08, max_points: int = 3000,
                  filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
         self.robot, self.camera = robot, camera
         self.localizer = ContactLocalizer(robot, max_distance)
@@ -66,6 +68,7 @@ class DepthPerception:
         self._cluster_localizer.surface = self.localizer.surface
         self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
         self.human_distance, self.max_points = human_distance, int(max_points)
+        self.contact_gap = float(contact_gap)
         self.last = FrameInfo()
 
     def close(self) -> None:
@@ -125,9 +128,9 @@ class DepthPerception:
         t1 = time.perf_counter()
         info.clusters = self.humans.extract(self.candidates(D, info.filter), placements)
         t2 = time.perf_counter()
-        # a cluster touches when its nearest points are within max_distance; its representative
-        # (the fitted palm centre) lies farther out
-        touching = [c for c in info.clusters if np.percentile(c.distance, 2.0) <= self.localizer.max_distance]
+        # a cluster touches when its estimated gap to the robot is below contact_gap; its
+        # representative (the fitted palm centre) lies a palm radius out
+        touching = [c for c in info.clusters if c.gap <= self.contact_gap]
         h = np.array([c.representative for c in touching]).reshape(-1, 3)
         contacts = self._cluster_localizer.locate(q, h, placements)
         t3 = time.perf_counter()

@@ -48,6 +48,14 @@ Array = NDArray[np.float64]
 HAND_RGBA = (0.85, 0.65, 0.55, 1.0)
 
 
+def forearm_axis(outward: Array) -> Array:
+    """Unit direction from the palm to the elbow: the push's outward direction, drooping
+    towards the floor as a human forearm does (the elbow hangs below the hand)."""
+    a = np.asarray(outward, float) - np.array([0.0, 0.0, 0.6])
+    n = np.linalg.norm(a)
+    return a / n if n > 0.3 else np.asarray(outward, float)
+
+
 def _constant(value: float) -> Callable[[float], float]:
     return lambda t: value
 
@@ -78,7 +86,8 @@ class Hand:
         slide: (3,) displacement [m] of the target point over the press phase (base frame at
             reset, fixed to the link; tangential to the surface for a true slide). Default none.
         radius: palm sphere radius [m]; mass: hand mass [kg].
-        forearm: add a forearm capsule (seen by the camera, no contact) behind the palm.
+        forearm: add a forearm capsule (seen by the camera, no contact) behind the palm,
+            along the outward normal drooping towards the floor (``forearm_axis``).
         stiffness: position spring [N/m] of approach and withdrawal; the lateral hold while
             pressing is 5 times stiffer (critically damped).
         label: prefix of the truth columns and of the MuJoCo names.
@@ -139,10 +148,11 @@ class Hand:
             fid = m.geom(f"{self.label}_forearm").id
             self.geoms.add(fid)
             half = float(m.geom_size[fid, 1])
-            m.geom_pos[fid] = -d * (self.radius + half + 0.02)
+            out = forearm_axis(-d)
+            m.geom_pos[fid] = out * (self.radius + half + 0.02)
             z = np.array([0.0, 0.0, 1.0])
-            axis = np.cross(z, -d)
-            s, c = np.linalg.norm(axis), float(z @ -d)
+            axis = np.cross(z, out)
+            s, c = np.linalg.norm(axis), float(z @ out)
             quat = np.zeros(4)
             if s < 1e-9:
                 quat[:] = [1, 0, 0, 0] if c > 0 else [0, 1, 0, 0]
@@ -311,11 +321,29 @@ def random_touch_points(robot: RobotModel, q: Array, rng: np.random.Generator, c
                 continue
             if any(np.linalg.norm(centre - (c[1] + c[2] * radius)) < 0.25 for c in chosen):
                 continue
+            # neither hand (palm and forearm) may hide the other's palm from the camera
+            if any(_hides(cam, c[1] + c[2] * radius, _hand_axis(point, normal, radius), radius)
+                   or _hides(cam, centre, _hand_axis(c[1], c[2], radius), radius) for c in chosen):
+                continue
             chosen.append((link, point, normal))
             break
         else:
             raise InputError("could not place a hand on a visible, unambiguous point")
     return chosen
+
+
+def _hand_axis(point: Array, normal: Array, radius: float) -> Array:
+    """Points (k, 3) along a hand's palm centre and forearm axis, touching at ``point``."""
+    centre = point + normal * radius
+    return centre + forearm_axis(normal) * np.linspace(0.0, 0.35, 15)[:, None]
+
+
+def _hides(camera: Array, target: Array, body: Array, radius: float) -> bool:
+    """Whether a body (points of radius ~ ``radius``) lies on the sight line camera -> target."""
+    ray = target - camera
+    s = np.clip((body - camera) @ ray / (ray @ ray), 0.0, 1.0)
+    closest = camera + s[:, None] * ray
+    return bool(np.any((np.linalg.norm(body - closest, axis=1) < 2.2 * radius) & (s < 0.98)))
 
 
 def simulate_touches(seed: int = 0, duration: float = 3.0, hands: int = 1, noise: bool = True,
