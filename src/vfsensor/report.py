@@ -123,7 +123,11 @@ def _xyz(ax: Any, t: Array, values: Array, style: str = "-", label: str = "") ->
 
 
 def plot_run(run: Run, path: Path, title: str) -> Path:
-    """Residual, estimated vs true force per contact, contact-point position error."""
+    """Residual, estimated vs true force per contact, contact-point position error.
+
+    Force panels: the estimate F^ (solid), the true force F (dashed) and its observable part
+    P F (dotted), the most any estimate from the residual can recover.
+    """
     t = run.array("t")
     rows = 2 + len(run.hands)
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, constrained_layout=True)
@@ -136,6 +140,7 @@ def plot_run(run: Run, path: Path, title: str) -> Path:
         ax = axes[1 + k]
         _xyz(ax, t, run.array("force", hand.label), "-", "F^")
         _xyz(ax, t, run.array("true_force", hand.label), "--", "F")
+        _xyz(ax, t, run.array("seen_force", hand.label), ":", "PF")  # the part the residual sees
         ax.set_ylabel(f"F{k + 1}, link {hand.link} [N]")
         ax.legend(ncol=6, fontsize=7, loc="upper right")
     for k, hand in enumerate(run.hands):
@@ -148,3 +153,23 @@ def plot_run(run: Run, path: Path, title: str) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def camera_views(single: Run, double: Run, out: Path) -> list[Path]:
+    """Figs. 10 and 12: the kept camera frames, robot filtered out, contacts marked."""
+    from vfsensor.model import RobotModel
+    from vfsensor.perception.figure import plot_perception
+    from vfsensor.perception.pipeline import DepthPerception
+
+    paths: list[Path] = []
+    for name, run in (("single", single), ("double", double)):
+        if run.camera is None:
+            continue
+        perception = DepthPerception(RobotModel("lwr4"), run.camera)
+        for k, (t, q, depth, truth) in enumerate(run.frames):
+            contacts = perception.process(q, depth)
+            path = out / f"camera_{name}_{k + 1}.png"
+            title = f"{name} contact, t = {t:.2f} s: located (colour) vs true (white) contact points"
+            paths.append(plot_perception(path, run.camera, depth, perception.last, contacts, truth, title))
+        perception.close()
+    return paths

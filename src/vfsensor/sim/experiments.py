@@ -75,7 +75,9 @@ class Run:
     error: dict[str, list[Array]] = field(default_factory=dict)
     q_d: Array | None = None  # posture latched at the first contact [rad]
     latches: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # label: (local point, p_d)
-    frames: list[tuple[float, NDArray[np.floating], Array, list[Any]]] = field(default_factory=list)
+    # camera frames kept for figures: (t [s], q [rad], depth [m], true contact points [m])
+    frames: list[tuple[float, Array, NDArray[np.floating], Array]] = field(default_factory=list)
+    camera: Any = None  # the DepthCamera of those frames
 
     def array(self, name: str, label: str | None = None) -> Array:
         """A recorded series as an array, e.g. ``array("force", "h1")`` (N, 3)."""
@@ -95,7 +97,7 @@ def _match(estimate: Estimate, hand: Hand, true_force: Array) -> tuple[Array, Ar
 
 
 def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool = True,
-                noise: SensorNoise | None = None, progress: bool = False, keep_frames: int = 0,
+                noise: SensorNoise | None = None, progress: bool = False, snapshots: tuple[float, ...] = (),
                 sensor_options: dict[str, Any] | None = None) -> Run:
     """Run admittance control at the contact point with the whole estimation pipeline.
 
@@ -106,7 +108,8 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
         camera: True: contact points from the simulated Kinect's depth images; False:
             from a hand tracker (the hands' palm positions at 30 Hz).
         noise: joint sensor noise (default: realistic).
-        keep_frames: how many camera frames (t, depth, hands, contacts) to keep for figures.
+        snapshots: times [s] of the camera frames to keep for figures (the first frame at
+            or after each).
         sensor_options: extra keyword arguments of ``VirtualForceSensor``.
     """
     if duration <= 0:
@@ -121,7 +124,8 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
     sensor = VirtualForceSensor(world.robot, camera=None if sim_camera is None else sim_camera.camera,
                                 gain=100.0, max_distance=0.08, **(sensor_options or {}))
     controller = AdmittanceController(world.robot)
-    run = Run(hands)
+    run = Run(hands, camera=None if sim_camera is None else sim_camera.camera)
+    pending = sorted(snapshots)
     latest: list[Estimate] = []
 
     def command(w: World) -> Array:
@@ -148,9 +152,10 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
         est = sensor.update(world.t, q, tau_meas, dq, depth=depth, hands=hands_seen)
         latest[:] = [est]
         _record(run, world, est, controller, servo)
-        if depth is not None and len(run.frames) < keep_frames:
-            run.frames.append((world.t, depth, np.array([h.hand_position(world) for h in hands]),
-                               list(est.contacts)))
+        if depth is not None and pending and world.t >= pending[0]:
+            pending.pop(0)
+            truth = np.array([p for h in hands if np.all(np.isfinite(p := h.contact(world)[1]))]).reshape(-1, 3)
+            run.frames.append((world.t, q, depth, truth))
         world.step(tau)
     return run
 
@@ -185,16 +190,16 @@ def _record(run: Run, world: World, est: Estimate, controller: AdmittanceControl
             store.setdefault(hand.label, []).append(np.asarray(value, float))
 
 
-def single_contact(camera: bool = True, progress: bool = False, keep_frames: int = 0) -> Run:
+def single_contact(camera: bool = True, progress: bool = False) -> Run:
     """Fig. 10-11: one hand pushes link 3 (25 N) from t = 0.1 s to 2.46 s."""
     robot = RobotModel("lwr4")
     point = surface_point(robot, Q0, 3, 0.32, np.array([0.0, -1.0, 0.0]))
     hand = Hand(3, point, direction=[0.0, 1.0, 0.0], force=ramp(25.0, 0.1, 2.46), start=0.1, end=2.46,
                 approach=0.3, label="h1")
-    return closed_loop([hand], 5.0, camera=camera, progress=progress, keep_frames=keep_frames)
+    return closed_loop([hand], 5.0, camera=camera, progress=progress, snapshots=(1.5,))
 
 
-def double_contact(camera: bool = True, progress: bool = False, keep_frames: int = 0) -> Run:
+def double_contact(camera: bool = True, progress: bool = False) -> Run:
     """Fig. 12-13: a hand on link 6 from t = 0.2 s, a second on link 3 from t = 2 s (eq. (16))."""
     robot = RobotModel("lwr4")
     wrist = surface_point(robot, Q0, 6, 0.0, np.array([0.0, 1.0, 0.0]))
@@ -203,4 +208,4 @@ def double_contact(camera: bool = True, progress: bool = False, keep_frames: int
                   label="h1"),
              Hand(3, arm, direction=[0.0, 1.0, 0.0], force=ramp(5.0, 2.0, 3.4), start=2.0, end=3.4,
                   label="h2")]
-    return closed_loop(hands, 7.5, camera=camera, progress=progress, keep_frames=keep_frames)
+    return closed_loop(hands, 7.5, camera=camera, progress=progress, snapshots=(1.5, 2.9))
