@@ -47,10 +47,12 @@ def test_tracker_hands_localization(scored) -> None:
 
 
 def test_depth_hands_localization(scored) -> None:
-    # hands found in the noisy depth (std 1.5e-3 z^2, 1.4 cm at 3 m): looser than the tracker
+    # hands found in the noisy depth (std 1.5e-3 z^2, 1.4 cm at 3 m) by a palm-sphere fit;
+    # a palm mostly hidden (behind its forearm, or in front of the arm within the filter's
+    # margin) can be missed for a whole touch, hence the looser link rate
     e = scored["depth"]
-    assert np.median(e) < 0.015 and np.percentile(e, 95) < 0.03
-    assert np.mean(scored["depth_link"]) >= 0.97
+    assert np.median(e) < 0.01 and np.percentile(e, 95, method="nearest") < 0.02
+    assert np.mean(scored["depth_link"]) >= 0.95
 
 
 def test_self_filter_against_segmentation(scored) -> None:

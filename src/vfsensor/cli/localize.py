@@ -22,7 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hands", help="tracked hand positions CSV (t, h1_x..h1_z[, h2_x..h2_z]); "
                                    "default: the recording's hands.csv if --use-tracker, else found in the depth")
     p.add_argument("--use-tracker", action="store_true", help="use the recording's own hands.csv")
-    p.add_argument("--max-distance", type=float, default=0.05, help="contact distance threshold [m] (default 0.05)")
+    p.add_argument("--max-distance", type=float, default=0.07,
+                   help="contact distance threshold [m] of hand positions (palm centres) and human points "
+                        "(default 0.07)")
     p.add_argument("--out", required=True, help="output CSV: t, n_contacts, c{k}_link, c{k}_x, c{k}_y, c{k}_z")
     p.set_defaults(run=run)
 

@@ -80,7 +80,7 @@ class HumanExtractor:
         max_distance: points farther than this from the robot surface [m] are ignored.
         link_gap: points of one cluster are within this distance of each other [m].
         min_points: smaller clusters are noise.
-        max_clusters: at most this many clusters (the two largest) are returned.
+        max_clusters: at most this many clusters (those nearest the robot) are returned.
         band: the fallback representative averages the points within ``band`` [m] of the nearest.
         radius_range: plausible radii [m] of the freely fitted sphere.
         palm_radius: nominal palm radius [m] for the fit, or None to fit the radius too.
@@ -110,13 +110,21 @@ class HumanExtractor:
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
         count, labels = connected_components(graph, directed=False)
         sizes = np.bincount(labels, minlength=count)
-        order = [c for c in np.argsort(-sizes) if sizes[c] >= self.min_points][: self.max_clusters]
+        big = [c for c in range(count) if sizes[c] >= self.min_points]
+        # robust nearest distance of each cluster: noisy depths scatter both ways
+        closest = {c: float(np.percentile(dist[labels == c], 2.0)) for c in big}
+        # the clusters nearest the robot are the touching ones (not, e.g., an arm passing by)
+        order = sorted(big, key=lambda c: closest[c])[: self.max_clusters]
         out = []
         for c in order:
             sel = labels == c
             d = dist[sel]
-            lo = np.percentile(d, 2.0)  # robust nearest: noisy depths scatter both ways
-            fit = self.fit_centre(pts[sel])
+            lo = closest[c]
+            # fit the palm where the cluster is nearest the robot, not the arm behind it
+            nearest = pts[sel][np.argmin(np.abs(d - lo))]
+            scale = self.palm_radius if self.palm_radius is not None else self.radius_range[1] / 2
+            local = np.linalg.norm(pts[sel] - nearest, axis=1) <= 2.5 * scale
+            fit = self.fit_centre(pts[sel][local])
             if fit is None:
                 rep, gap = pts[sel][d <= lo + self.band].mean(axis=0), float(lo)
             else:

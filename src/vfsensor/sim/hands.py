@@ -313,6 +313,9 @@ def random_touch_points(robot: RobotModel, q: Array, rng: np.random.Generator, c
                 continue
             if centre[2] < radius + 0.05:
                 continue
+            # the forearm (radius 0.8 palm radius) must not pass through or graze the arm
+            if whole.distance(None, _hand_axis(point, normal, radius)[3:], placements).min() < radius + 0.02:
+                continue
             view = (cam - point) / np.linalg.norm(cam - point)
             if normal @ view < 0.3:
                 continue
