@@ -100,7 +100,7 @@ class HumanExtractor:
         """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements."""
         if len(points) == 0:
             return []
-        res = self.surface.query(None, points, placements)
+        res = self.surface.query(None, points, placements, reach=self.max_distance)
         # contacts with the fixed base (and the floor around it) do not matter: drop them
         near = (res.distance < self.max_distance) & (res.link >= 1)
         if near.sum() < self.min_points:

@@ -54,12 +54,15 @@ class DepthPerception:
         contact_gap: a human cluster touches when its estimated gap to the robot is below this [m].
         human_distance: non-robot points closer than this to the robot surface [m] are human.
         max_points: at most this many candidate points are examined (evenly subsampled).
+        min_height: points lower than this above the base plane [m] belong to the floor or
+            table the robot stands on and are ignored (None: keep all).
         filter_kw: options of ``SelfFilter`` (margin, sigma_coef, k_sigma, ...).
         human_kw: options of ``HumanExtractor`` (link_gap, min_points, band, ...).
     """
 
     def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.07,
-                 contact_gap: float = 0.012, human_distance: float = 0.08, max_points: int = 3000,
+                 contact_gap: float = 0.015, human_distance: float = 0.08, max_points: int = 3000,
+                 min_height: float | None = 0.03,
                  filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
         self.robot, self.camera = robot, camera
         self.localizer = ContactLocalizer(robot, max_distance)
@@ -69,6 +72,7 @@ class DepthPerception:
         self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
         self.human_distance, self.max_points = human_distance, int(max_points)
         self.contact_gap = float(contact_gap)
+        self.min_height = min_height
         self.last = FrameInfo()
 
     def close(self) -> None:
@@ -93,11 +97,12 @@ class DepthPerception:
             ok = (~result.robot[r0:r1, c0:c1]) & (dr >= lo - self.human_distance) & (dr <= hi + self.human_distance)
             ok &= (dr >= self.camera.min_depth) & (dr <= self.camera.max_depth)
         rows, cols = np.nonzero(ok)
-        if len(rows) > self.max_points:
-            keep = np.linspace(0, len(rows) - 1, self.max_points).astype(int)
-            rows, cols = rows[keep], cols[keep]
-        rows, cols = rows + r0, cols + c0
-        return self.camera.camera_to_base(self.camera.to_camera(depth, rows, cols))
+        pts = self.camera.camera_to_base(self.camera.to_camera(depth, rows + r0, cols + c0))
+        if self.min_height is not None:
+            pts = pts[pts[:, 2] >= self.min_height]  # the floor / table the robot stands on
+        if len(pts) > self.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, self.max_points).astype(int)]
+        return pts
 
     def process(self, q: Any, depth: Any, hands: Any = None) -> list[LocatedContact]:
         """Contacts in one frame.

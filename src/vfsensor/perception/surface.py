@@ -122,6 +122,7 @@ class RobotSurface:
         keep = set(range(robot.n + 1)) if links is None else {int(i) for i in links}
         self.shapes: list[LinkShape] = [s for s in robot.shapes if s.link in keep]
         self.groups: list[tuple[str, NDArray[np.intp], Array, Array, Array]] = []
+        self._bounds: list[Array] = []
         for kind in ("capsule", "cylinder", "box"):
             chosen = [s for s in self.shapes if s.kind == kind or (kind == "capsule" and s.kind == "sphere")]
             if not chosen:
@@ -132,6 +133,11 @@ class RobotSurface:
             size = np.array([(s.size[0], s.size[1] if s.kind != "sphere" else 0.0, 0.0)[:3]
                              if s.kind != "box" else s.size for s in chosen], dtype=float)
             self.groups.append((kind, link, R, t, size))
+            # bounding-sphere radii about the primitive's origin, for culling
+            if kind == "box":
+                self._bounds.append(np.linalg.norm(size, axis=1))
+            else:
+                self._bounds.append(np.hypot(size[:, 0], size[:, 1]) if kind == "cylinder" else size[:, 0] + size[:, 1])
 
     def primitive_poses(self, rotations: Array, positions: Array) -> list[tuple[Array, Array]]:
         """Base-frame poses (R (P,3,3), t (P,3)) of each group's primitives from link frames."""
@@ -141,32 +147,55 @@ class RobotSurface:
             out.append((RL @ R, np.einsum("pij,pj->pi", RL, t) + positions[link]))
         return out
 
-    def query(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> SurfaceQuery:
+    def query(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None,
+              reach: float | None = None) -> SurfaceQuery:
         """The closest surface point of each of ``points`` (N, 3) [m] at joint positions q.
 
         Args:
             q: (n,) joint positions [rad] (ignored when ``placements`` is given).
             points: (N, 3) base-frame query points [m].
             placements: link frames (R (n+1,3,3), p (n+1,3)) if already computed.
+            reach: if given [m], only distances below it are needed: primitives and points
+                farther (by bounding spheres) are skipped; skipped points get distance inf,
+                link -1, point NaN; results below ``reach`` are exact.
         """
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        best_d = np.full(len(pts), np.inf)
-        best_c = np.zeros((len(pts), 3))
-        best_n = np.zeros((len(pts), 3))
-        best_l = np.zeros(len(pts), dtype=np.intp)
-        for (kind, link, _, _, size), (R, t) in zip(self.groups, self.primitive_poses(rotations, positions)):
-            local = np.einsum("pji,pnj->pni", R, pts[None, :, :] - t[:, None, :])  # R^T (x - t)
-            c, d, n = _CLOSEST[kind](local, size)
+        N = len(pts)
+        best_d = np.full(N, np.inf)
+        best_c = np.full((N, 3), np.nan)
+        best_n = np.zeros((N, 3))
+        best_l = np.full(N, -1, dtype=np.intp)
+        poses = self.primitive_poses(rotations, positions)
+        subsets: list[tuple[NDArray[np.intp], NDArray[np.intp]]] = []
+        if reach is None:
+            subsets = [(np.arange(len(g[1])), np.arange(N)) for g in self.groups]
+        else:
+            near = np.zeros(N, dtype=bool)
+            masks = []
+            for (_, t), bound in zip(poses, self._bounds):
+                lower = np.linalg.norm(pts[:, None, :] - t[None, :, :], axis=2) - bound  # (N, P) lower bounds
+                m = lower < reach
+                masks.append(m)
+                near |= m.any(axis=1)
+            idx = np.flatnonzero(near)
+            subsets = [(np.flatnonzero(m[idx].any(axis=0)), idx) for m in masks]
+        for (kind, link, _, _, size), (R_all, t_all), (prims, idx) in zip(self.groups, poses, subsets):
+            if len(prims) == 0 or len(idx) == 0:
+                continue
+            R, t, sz, p = R_all[prims], t_all[prims], size[prims], pts[idx]
+            local = np.einsum("pji,pnj->pni", R, p[None, :, :] - t[:, None, :])  # R^T (x - t)
+            c, d, n = _CLOSEST[kind](local, sz)
             k = np.argmin(d, axis=0)
-            dk = d[k, np.arange(len(pts))]
-            better = dk < best_d
+            cols = np.arange(len(idx))
+            dk = d[k, cols]
+            better = dk < best_d[idx]
             if np.any(better):
-                kb = k[better]
-                best_d[better] = dk[better]
-                best_c[better] = np.einsum("nij,nj->ni", R[kb], c[kb, np.flatnonzero(better)]) + t[kb]
-                best_n[better] = np.einsum("nij,nj->ni", R[kb], n[kb, np.flatnonzero(better)])
-                best_l[better] = link[kb]
+                kb, rows, sel = k[better], idx[better], cols[better]
+                best_d[rows] = dk[better]
+                best_c[rows] = np.einsum("nij,nj->ni", R[kb], c[kb, sel]) + t[kb]
+                best_n[rows] = np.einsum("nij,nj->ni", R[kb], n[kb, sel])
+                best_l[rows] = link[prims][kb]
         return SurfaceQuery(best_c, best_d, best_l, best_n)
 
     def distance(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> Array:
