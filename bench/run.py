@@ -1,5 +1,9 @@
-"""``make bench``: the perception benchmark (same as ``vfsensor bench``), figures printed and
-written to bench/results.json."""
+"""``make bench``: the perception benchmark (same as ``vfsensor bench``).
+
+``python bench/run.py [FRAMES] [--json OUT.json]`` prints the figures (see
+``vfsensor.benchmark``) and optionally writes them as JSON. Accuracy figures:
+``python bench/accuracy.py``.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +14,14 @@ from pathlib import Path
 from vfsensor.benchmark import format_figures, run_benchmark
 
 if __name__ == "__main__":
-    figures = run_benchmark(frames=int(sys.argv[1]) if len(sys.argv) > 1 else 30)
+    args = sys.argv[1:]
+    out = None
+    if "--json" in args:
+        i = args.index("--json")
+        out = Path(args[i + 1])
+        del args[i: i + 2]
+    figures = run_benchmark(frames=int(args[0]) if args else 30)
     print(format_figures(figures))
-    out = Path(__file__).with_name("results.json")
-    out.write_text(json.dumps(figures, indent=2))
-    print(f"written {out}")
+    if out is not None:
+        out.write_text(json.dumps(figures, indent=2))
+        print(f"written {out}")
