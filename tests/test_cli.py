@@ -93,3 +93,16 @@ def test_installed_command_exits_non_zero_without_traceback(tmp_path: Path) -> N
     proc = subprocess.run([sys.executable, "-m", "vfsensor", "residual", str(tmp_path / "x.csv"),
                            "--out", str(tmp_path / "o.csv")], capture_output=True, text=True, check=False)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr and "cannot read" in proc.stderr
+
+
+def test_simulate_writes_a_recording_that_localize_reads(tmp_path: Path) -> None:
+    rec = tmp_path / "rec"
+    assert main(["simulate", "touches", "--duration", "1.5", "--noise", "realistic", "--out", str(rec)]) == 0
+    assert (rec / "camera.json").is_file() and (rec / "frames.csv").is_file() and (rec / "truth.csv").is_file()
+    out = tmp_path / "contacts.csv"
+    assert main(["localize", str(rec), "--robot", "lwr4", "--out", str(out)]) == 0
+    located, truth = read_table(out), read_table(rec / "truth.csv")
+    touching = (located["n_contacts"] > 0) & (truth["h1_contact"] > 0)
+    assert touching.sum() > 5
+    error = np.hypot.reduce([located[f"c1_{a}"][touching] - truth[f"h1_p{a}"][touching] for a in "xyz"])
+    assert np.median(error) < 0.01

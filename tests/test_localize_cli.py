@@ -12,8 +12,9 @@ import pytest
 from vfsensor.cli import main
 from vfsensor.errors import InputError, LogFormatError
 from vfsensor.io.log import read_table
-from vfsensor.io.recording import read_depth, read_recording, record_touches, write_depth, write_recording
+from vfsensor.io.recording import read_depth, read_recording, write_depth, write_recording
 from vfsensor.perception.camera import DepthCamera
+from vfsensor.sim.scenarios import record_touches
 
 
 @pytest.fixture(scope="module")

@@ -98,7 +98,7 @@ class VirtualForceSensor:
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera | None = None, gain: Any = 50.0,
                  detector: ContactDetector | None = None, friction: JointFriction | None = None,
-                 residual_std: float = 0.05, max_distance: float = 0.05, observable_level: float = 0.5,
+                 residual_std: float = 0.05, max_distance: float = 0.07, observable_level: float = 0.5,
                  relocate_period: float = 0.05) -> None:
         self.robot = RobotModel.load(robot)
         self.observer = MomentumObserver(self.robot, gain, friction)

@@ -5,24 +5,31 @@ from __future__ import annotations
 import argparse
 
 from vfsensor.io.log import write_table
-from vfsensor.sim.scenarios import SCENARIOS, scenario
+from vfsensor.sim.scenarios import RECORDINGS, SCENARIOS, record_touches, scenario
 from vfsensor.sim.world import SensorNoise
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    listing = "; ".join(f"{name}: {s.description}" for name, s in SCENARIOS.items())
+    listing = "; ".join([f"{name}: {s.description}" for name, s in SCENARIOS.items()]
+                        + [f"{name}: {text}" for name, text in RECORDINGS.items()])
     p = sub.add_parser("simulate", help="record joint signals (and ground truth) from the MuJoCo world",
                        description=f"Scenarios: {listing}.")
-    p.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
-    p.add_argument("--out", required=True, help="output log (CSV)")
+    p.add_argument("scenario", help=f"one of: {', '.join([*SCENARIOS, *RECORDINGS])}")
+    p.add_argument("--out", required=True, help="output log (CSV), or folder for the recording scenarios")
     p.add_argument("--duration", type=float, default=None, help="seconds to simulate (default: the scenario's)")
     p.add_argument("--noise", choices=["none", "realistic"], default="none",
-                   help="sensor imperfections: encoder quantization, velocity and torque noise")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise")
+                   help="sensor imperfections: encoder quantization, velocity and torque noise, depth noise")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> None:
+    if args.scenario in RECORDINGS:
+        folder = record_touches(args.out, seed=args.seed, duration=args.duration or 6.0,
+                                hands=2 if args.scenario.endswith("-2") else 1,
+                                noise=args.noise == "realistic", progress=True)
+        print(f"wrote recording {folder}")
+        return
     chosen = scenario(args.scenario)
     noise = SensorNoise.realistic(args.seed) if args.noise == "realistic" else None
     recording = chosen.run(args.duration or chosen.duration, noise, True)
