@@ -23,9 +23,35 @@ def vector(value: Any, size: int, name: str) -> NDArray[np.float64]:
     return arr
 
 
+def scalar(value: Any, name: str, minimum: float | None = None, strict: bool = False) -> float:
+    """``value`` as a finite float (optionally >= or > ``minimum``), or raise InputError."""
+    if isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(out):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    if minimum is not None and (out <= minimum if strict else out < minimum):
+        raise InputError(f"{name} must be {'>' if strict else '>='} {minimum}, got {value!r}")
+    return out
+
+
+def time_stamp(t: Any, previous: float | None) -> float:
+    """A finite time [s] strictly after ``previous`` (None: the first sample), or InputError."""
+    out = scalar(t, "time stamp t [s]")
+    if previous is not None and out <= previous:
+        raise InputError(f"time stamps must increase strictly: {out} after {previous}")
+    return out
+
+
 def positive(value: Any, size: int, name: str) -> NDArray[np.float64]:
     """A scalar or ``size``-vector of strictly positive finite values, broadcast to ``(size,)``."""
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numeric, got {value!r}") from None
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     arr = vector(arr, size, name)

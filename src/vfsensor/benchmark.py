@@ -11,13 +11,14 @@ Figures (milliseconds per frame, medians over the frames): ``self_filter_ms``,
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from vfsensor.errors import InputError
+from vfsensor.estimation import ContactPoint, estimate_forces
 from vfsensor.model import RobotModel
 
 
@@ -32,13 +33,15 @@ def _median_ms(fn: Callable[[], Any], repeat: int) -> float:
 
 def run_benchmark(frames: int = 30, seed: int = 0, progress: bool = False) -> dict[str, Any]:
     """Measure the perception step on ``frames`` simulated frames (two hands touching)."""
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise InputError(f"frames must be a positive integer, got {frames!r}")
     from vfsensor.perception.localization import Algorithm1Localizer, ContactLocalizer
     from vfsensor.perception.pipeline import DepthPerception
     from vfsensor.sim.hands import simulate_touches
 
     robot = RobotModel("lwr4")
     scenes = simulate_touches(seed=seed, duration=max(1.5, frames / 30.0), hands=2, progress=progress)
-    scenes = [f for f in scenes if (f.truth_link > 0).any()] or scenes
+    scenes = ([f for f in scenes if (f.truth_link > 0).any()] or scenes)[:frames]
     perception = DepthPerception(robot, scenes[0].camera)
     parts: dict[str, list[float]] = {"self_filter": [], "human_extraction": [], "localization": []}
     whole = []
@@ -83,23 +86,12 @@ def _estimation_figures(robot: RobotModel) -> dict[str, Any]:
     out["observer_tick_us"] = 1e3 * _median_ms(lambda: obs.update(next(ticks) * 1e-3, q, tau, np.zeros(robot.n)),
                                                500)
     out["observer_tick_vs_crba"] = out["observer_tick_us"] / base_us
-    try:
-        est = importlib.import_module("vfsensor.estimation")
-        estimate_forces = est.estimate_forces
-    except (ImportError, AttributeError):
-        return out
-    try:
-        r = obs.update(1e6, q, tau, np.zeros(robot.n))
-        state = obs.state
-        assert state is not None
-        point = state.positions[4] + np.array([0.0, 0.0, 0.02])
-        contact = est.ContactPoint(4, point) if hasattr(est, "ContactPoint") else (4, point)
-        call = lambda: estimate_forces(state, r, [contact])  # noqa: E731
-        call()
-        out["estimation_tick_us"] = 1e3 * _median_ms(call, 500)
-        out["estimation_tick_vs_crba"] = out["estimation_tick_us"] / base_us
-    except Exception as exc:  # another engineer's API may differ: report, do not fail the bench
-        out["estimation_tick_error"] = f"{type(exc).__name__}: {exc}"
+    r = obs.update(1e6, q, tau, np.zeros(robot.n))
+    state = obs.state
+    assert state is not None
+    contact = ContactPoint(4, state.positions[4] + np.array([0.0, 0.0, 0.02]))
+    out["estimation_tick_us"] = 1e3 * _median_ms(lambda: estimate_forces(state, r, [contact]), 500)
+    out["estimation_tick_vs_crba"] = out["estimation_tick_us"] / base_us
     return out
 
 

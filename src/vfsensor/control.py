@@ -25,12 +25,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import positive
+from vfsensor._checks import positive, scalar
+
+if TYPE_CHECKING:
+    from vfsensor.sensor import Estimate
 from vfsensor.errors import InputError
 from vfsensor.model import ModelState, RobotModel
 
@@ -199,6 +202,14 @@ class AdmittanceController:
         self.stop_time: float | None = None
 
     # -- the control law --------------------------------------------------------------
+    def react(self, estimate: Estimate, dt: float) -> Array:
+        """One control cycle from the sensor's ``Estimate``: its contacts (link, point, force,
+        class, observability) and model state; see ``update``. Returns (n,) [rad/s]."""
+        if estimate.state is None:  # the sensor has not updated its model yet
+            return np.zeros(self.robot.n)
+        contacts = [ContactInput(c.link, c.point, c.force, c.kind, c.observable) for c in estimate.contacts]
+        return self.update(estimate.t, estimate.state, contacts, dt)
+
     def update(self, t: float, state: ModelState, contacts: Sequence[ContactInput], dt: float) -> Array:
         """One control cycle: the joint velocity command [rad/s], (n,).
 
@@ -210,10 +221,8 @@ class AdmittanceController:
             dt: control cycle [s] until the next update (for the position-limit look-ahead).
         """
         n = self.robot.n
-        if not np.isfinite(t):
-            raise InputError(f"time must be finite, got {t}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise InputError(f"control cycle dt must be a finite time > 0 s, got {dt}")
+        t = scalar(t, "time t [s]")
+        dt = scalar(dt, "control cycle dt [s]", 0.0, strict=True)
         if not isinstance(state, ModelState) or np.shape(state.q) != (n,):
             raise InputError(f"state must be a ModelState of the {n}-joint robot {self.robot.name}, got {state!r}")
         by_link = self._check_contacts(contacts)
@@ -310,6 +319,8 @@ class AdmittanceController:
     def _check_contacts(self, contacts: Sequence[ContactInput]) -> dict[int, ContactInput]:
         if isinstance(contacts, ContactInput):
             contacts = [contacts]
+        if not isinstance(contacts, (list, tuple)):
+            raise InputError(f"contacts must be a list of ContactInput, got {type(contacts).__name__}")
         by_link: dict[int, ContactInput] = {}
         for c in contacts:
             if not isinstance(c, ContactInput):

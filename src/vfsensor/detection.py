@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import positive, vector
+from vfsensor._checks import positive, time_stamp, vector
 from vfsensor.errors import InputError
 
 Array = NDArray[np.float64]
@@ -164,10 +164,7 @@ class ContactDetector:
             t: time stamp [s], strictly increasing.
             r: (n,) residual [Nm] (untared: the tare bias is subtracted here).
         """
-        if not np.isfinite(t):
-            raise InputError(f"time stamp must be finite, got {t}")
-        if self._t is not None and t <= self._t:
-            raise InputError(f"time stamps must increase strictly: {t} after {self._t}")
+        t = time_stamp(t, self._t)
         raw = vector(r, self.n, "residual")
         rc = raw - self.bias
         # First-order high-pass y' = -y/tau + x', exact for a ramp between samples.

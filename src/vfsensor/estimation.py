@@ -236,6 +236,8 @@ def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[Contact
         The estimate with its rank, conditioning, observable projector, unobservable basis
         and covariance.
     """
+    if not isinstance(state, ModelState):
+        raise InputError(f"state must be the tick's ModelState (RobotModel.update(q, dq)), got {type(state).__name__}")
     n = state.robot.n
     r = vector(residual, n, "residual")
     rule = DampingRule() if damping is None else damping

@@ -181,9 +181,9 @@ class ModelState:
     def __init__(self, robot: RobotModel, q: Array, dq: Array) -> None:
         m, d = robot.pin, robot.data
         self.robot, self.q, self.dq = robot, q, dq
-        pin.computeAllTerms(m, d, q, dq)
+        pin.computeAllTerms(m, d, q, dq)  # M, nle, g, placements, Jacobians
         self.M = np.triu(d.M) + np.triu(d.M, 1).T
-        self.gravity = np.array(pin.computeGeneralizedGravity(m, d, q))
+        self.gravity = np.array(d.g)
         self.coriolis_t_dq = np.array(pin.computeCoriolisMatrix(m, d, q, dq)).T @ dq
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self.rotations = np.array([d.oMi[j].rotation for j in range(robot.n + 1)])
@@ -212,7 +212,11 @@ class ModelState:
         Returns J_L,c (3, n) for ``part="linear"``, or J_c (6, n) (linear rows, then angular).
         """
         i = self.robot.link_index(link)
-        J = self.jacobians[i]
-        lever = vector(point, 3, "contact point") - self.positions[i]
-        linear = J[:3] - np.cross(lever, J[3:], axisa=0, axisb=0, axisc=0)  # v - S(p_ic) w
-        return linear if part == "linear" else np.vstack([linear, J[3:]])
+        linear = self.point_jacobians(i, vector(point, 3, "contact point")[None, :])[0]
+        return linear if part == "linear" else np.vstack([linear, self.jacobians[i][3:]])
+
+    def point_jacobians(self, link: int, points: Array) -> Array:
+        """J_L,c of eq. (3) for many base-frame points (m, 3) [m] on one link: (m, 3, n)."""
+        J = self.jacobians[link]
+        levers = points - self.positions[link]
+        return J[None, :3, :] - np.cross(levers[:, :, None], J[None, 3:, :], axis=1)  # v - S(p_ic) w

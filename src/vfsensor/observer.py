@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import positive, vector
+from vfsensor._checks import positive, scalar, time_stamp, vector
 from vfsensor.errors import InputError
 from vfsensor.model import ModelState, RobotModel
 
@@ -36,6 +36,17 @@ class JointFriction:
     viscous: Any = 0.0
     coulomb: Any = 0.0
     smoothing: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("viscous", "coulomb"):
+            try:
+                value = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"friction {name} must be numeric, got {getattr(self, name)!r}") from None
+            if value.ndim > 1 or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise InputError(f"friction {name} must be a finite scalar or (n,) vector >= 0, got {value}")
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "smoothing", scalar(self.smoothing, "friction smoothing [rad/s]", 0.0, True))
 
     def torque(self, dq: Array) -> Array:
         """Friction torque [Nm] opposing the motion at joint velocities dq [rad/s]."""
@@ -58,6 +69,11 @@ class MomentumObserver:
                  friction: JointFriction | None = None) -> None:
         self.robot = RobotModel.load(robot)
         self.gain = positive(gain, self.robot.n, "observer gain K_I")
+        if friction is not None:
+            for name in ("viscous", "coulomb"):
+                if np.ndim(getattr(friction, name)) == 1 and np.size(getattr(friction, name)) != self.robot.n:
+                    raise InputError(f"friction {name} needs 1 or {self.robot.n} values, got "
+                                     f"{np.size(getattr(friction, name))}")
         self.friction = friction
         self.reset()
 
@@ -82,10 +98,7 @@ class MomentumObserver:
                 by a backward difference (the observer then starts at the second sample).
         """
         robot = self.robot
-        if not np.isfinite(t):
-            raise InputError(f"time stamp must be finite, got {t}")
-        if self._t is not None and t <= self._t:
-            raise InputError(f"time stamps must increase strictly: {t} after {self._t}")
+        t = time_stamp(t, self._t)
         q = robot.check_q(q)
         tau = vector(tau, robot.n, "tau")
         if dq is None:

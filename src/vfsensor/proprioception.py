@@ -61,10 +61,7 @@ class ProprioceptiveLocalizer:
             if not len(local):
                 continue
             points = local @ state.rotations[i].T + state.positions[i]
-            J = state.jacobians[i]
-            levers = points - state.positions[i]
-            # J_L,c = J_v - S(lever) J_w for every candidate at once: (m, 3, n)
-            jl = J[None, :3, :] - np.cross(levers[:, :, None], J[None, 3:, :], axis=1)
+            jl = state.point_jacobians(i, points)  # (m, 3, n)
             # least squares min_F ||r - J^T F|| for all candidates at once (normal equations,
             # regularized a hair so rank-deficient links solve too)
             A = jl @ jl.transpose(0, 2, 1) + 1e-9 * np.eye(3)

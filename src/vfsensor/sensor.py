@@ -14,10 +14,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfsensor.detection import ContactDetector, Detection
+from vfsensor.errors import InputError
 from vfsensor.estimation import ContactPoint, ForceEstimate, estimate_forces
 from vfsensor.model import ModelState, RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 from vfsensor.perception.camera import DepthCamera
+from vfsensor.perception.humans import tracked_hands
 from vfsensor.perception.localization import ContactLocalizer, LocatedContact
 from vfsensor.proprioception import ProprioceptiveLocalizer
 
@@ -134,8 +136,10 @@ class VirtualForceSensor:
             t: time [s], strictly increasing; q: (n,) [rad]; tau: (n,) applied torque [Nm];
             dq: (n,) [rad/s] or None to derive it from q.
             depth: (H, W) depth image [m] from the camera, when a new frame arrived.
-            hands: (k, 3) tracked hand positions [m], base frame, when the tracker gave them.
+            hands: (k, 3) tracked hand positions [m], base frame, when the tracker gave them
+                (rows of NaN: hands the tracker lost).
         """
+        depth, hands = self._check_frame(depth, hands)  # before anything advances
         raw = self.observer.update(t, q, tau, dq)
         state = self.observer.state
         residual = raw - self.detector.bias
@@ -162,6 +166,17 @@ class VirtualForceSensor:
             kind = detection.kind if detection.kind != "none" else "intentional"
             contacts.append(EstimatedContact(link, point, forces.forces[k], std[k], kind, dims, source))
         return Estimate(float(t), residual, detection, contacts, forces, state)
+
+    def _check_frame(self, depth: Any, hands: Any) -> tuple[Any, Any]:
+        """Validate a camera frame and tracker reading before the tick changes any state."""
+        if depth is not None:
+            if self.camera is None:
+                raise InputError("a depth image was given but the sensor has no camera: "
+                                 "build VirtualForceSensor(robot, camera=DepthCamera(...))")
+            depth = self.camera.check_depth(depth)
+        if hands is not None:
+            hands = tracked_hands(hands)
+        return depth, hands
 
     def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
         """No camera or tracker contact: locate from the residual (refreshed every

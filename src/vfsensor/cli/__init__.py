@@ -35,16 +35,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.run(args)
     except VfsensorError as exc:
-        print(f"vfsensor {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        return _fail(args.command, str(exc))
     except OSError as exc:
-        print(f"vfsensor {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
-              file=sys.stderr)
-        return 1
+        return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "))
     except KeyboardInterrupt:
         print(f"vfsensor {args.command}: interrupted", file=sys.stderr)
         return 130
     return 0
+
+
+def _fail(command: str, message: str) -> int:
+    """Print one error line (after clearing any progress bar left on the terminal)."""
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", [])):
+        bar.close()
+    print(f"vfsensor {command}: error: {message}", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":

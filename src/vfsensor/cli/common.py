@@ -34,16 +34,17 @@ def floats(text: str, name: str) -> np.ndarray:
         raise InputError(f"{name} must be numbers separated by commas, got {text!r}") from None
 
 
-def _per_joint(text: str, name: str, n: int) -> np.ndarray:
+def per_joint(text: str, name: str, n: int) -> np.ndarray:
+    """An option of 1 or n finite values >= 0, as an (n,) array."""
     values = floats(text, name)
-    if values.size not in (1, n):
-        raise InputError(f"{name} takes 1 or {n} values, got {values.size}")
+    if values.size not in (1, n) or not np.all(np.isfinite(values)) or np.any(values < 0):
+        raise InputError(f"{name} takes 1 or {n} finite values >= 0, got {text!r}")
     return values if values.size == n else np.full(n, values[0])
 
 
 def make_observer(args: argparse.Namespace, robot: RobotModel) -> MomentumObserver:
     """The observer the options describe."""
-    viscous = _per_joint(args.viscous, "--viscous", robot.n)
-    coulomb = _per_joint(args.coulomb, "--coulomb", robot.n)
+    viscous = per_joint(args.viscous, "--viscous", robot.n)
+    coulomb = per_joint(args.coulomb, "--coulomb", robot.n)
     friction = JointFriction(viscous, coulomb) if np.any(viscous) or np.any(coulomb) else None
-    return MomentumObserver(robot, _per_joint(args.gain, "--gain", robot.n), friction=friction)
+    return MomentumObserver(robot, per_joint(args.gain, "--gain", robot.n), friction=friction)

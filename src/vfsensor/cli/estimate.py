@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from vfsensor.cli.common import add_observer, add_robot, floats, make_observer
+from vfsensor.cli.common import add_observer, add_robot, floats, make_observer, per_joint
 from vfsensor.detection import MODES, ContactDetector
 from vfsensor.errors import InputError
 from vfsensor.estimation import ContactPoint, estimate_forces
@@ -55,23 +55,19 @@ def parse_contact(text: str, robot: RobotModel) -> tuple[int, np.ndarray]:
     return robot.link_index(link.strip()), point
 
 
-def _per_joint(text: str, name: str, n: int) -> np.ndarray:
-    values = floats(text, name)
-    if values.size not in (1, n) or np.any(~np.isfinite(values)) or np.any(values < 0):
-        raise InputError(f"{name} takes 1 or {n} values >= 0, got {text!r}")
-    return values if values.size == n else np.full(n, values[0])
-
-
 def run(args: argparse.Namespace) -> None:
     robot = RobotModel.load(args.robot)
     contacts = [parse_contact(c, robot) for c in args.contact]
-    std = _per_joint(args.residual_std, "--residual-std", robot.n)
+    std = per_joint(args.residual_std, "--residual-std", robot.n)
     log = read_log(args.log, robot.n)
     observer = make_observer(args, robot)
     detector = ContactDetector(robot.n, args.threshold if args.mode == "norm" else np.full(robot.n, args.threshold),
                                mode=args.mode, collision_threshold=args.collision_threshold,
                                highpass_cutoff=args.highpass)
     dq = None if args.no_dq else log.dq
+    if not (np.isfinite(args.tare) and 0 <= args.tare < log.t[-1] - log.t[0]):
+        raise InputError(f"--tare must be >= 0 s and shorter than the log ({log.t[-1] - log.t[0]:.3f} s), "
+                         f"got {args.tare}")
     if args.tare > 0:  # the residual at rest first: the detector needs its bias from the start
         rest = log.t < log.t[0] + args.tare
         detector.tare(observer.run(log.t[rest], log.q[rest], log.tau[rest], None if dq is None else dq[rest]))

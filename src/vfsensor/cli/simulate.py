@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from vfsensor._checks import scalar
+from vfsensor.errors import InputError
 from vfsensor.io.log import write_table
 from vfsensor.sim.scenarios import RECORDINGS, SCENARIOS, record_touches, scenario
 from vfsensor.sim.world import SensorNoise
@@ -16,7 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=f"Scenarios: {listing}.")
     p.add_argument("scenario", help=f"one of: {', '.join([*SCENARIOS, *RECORDINGS])}")
     p.add_argument("--out", required=True, help="output log (CSV), or folder for the recording scenarios")
-    p.add_argument("--duration", type=float, default=None, help="seconds to simulate (default: the scenario's)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds to simulate (default: the scenario's; touch recordings round up to whole "
+                        "1.5 s episodes)")
     p.add_argument("--noise", choices=["none", "realistic"], default="none",
                    help="sensor imperfections: encoder quantization, velocity and torque noise, depth noise")
     p.add_argument("--seed", type=int, default=0, help="random seed")
@@ -24,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    if args.duration is not None:
+        scalar(args.duration, "--duration [s]", 0.0, strict=True)
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
     if args.scenario in RECORDINGS:
         folder = record_touches(args.out, seed=args.seed, duration=args.duration or 6.0,
                                 hands=2 if args.scenario.endswith("-2") else 1,

@@ -87,16 +87,27 @@ def read_table(path: str | Path) -> dict[str, Array]:
     return {h: data[:, j] for j, h in enumerate(header)}
 
 
-def check_time(t: Array, where: str) -> None:
-    """Raise LogFormatError unless time stamps are finite and strictly increasing."""
-    if not np.all(np.isfinite(t)):
-        raise LogFormatError(f"{where}: column 't' has missing or non-finite values at rows "
-                             f"{np.flatnonzero(~np.isfinite(t))[:5].tolist()}")
+def check_time(t: Array, where: str, first_line: int | None = 2) -> None:
+    """Raise LogFormatError unless time stamps are finite and strictly increasing.
+
+    Args:
+        t: (N,) time stamps [s].
+        where: what to name in the message (a file, a table).
+        first_line: the file line of sample 0 (2: after a header), or None for arrays held
+            in memory, whose samples are named by index.
+    """
+    def at(k: np.ndarray | int) -> str:
+        k = np.asarray(k)
+        return f"lines {(k + first_line).tolist()}" if first_line is not None else f"samples {k.tolist()}"
+
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise LogFormatError(f"{where}: column 't' has missing or non-finite values at {at(bad[:5])}")
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         k = int(back[0])
         raise LogFormatError(f"{where}: time stamps must increase strictly; t = {t[k + 1]} "
-                             f"follows t = {t[k]} at data row {k + 2}")
+                             f"follows t = {t[k]} ({at(np.array([k + 1]))})")
 
 
 def read_log(path: str | Path, n: int | None = None) -> Log:
@@ -128,7 +139,7 @@ def read_log(path: str | Path, n: int | None = None) -> Log:
         bad = np.flatnonzero(~np.isfinite(cols[name]))
         if bad.size:
             raise LogFormatError(f"{where}: column {name!r} has missing, NaN or infinite values "
-                                 f"at data rows {(bad[:5] + 2).tolist()}")
+                                 f"at lines {(bad[:5] + 2).tolist()}")
 
     def block(prefix: str) -> Array:
         return np.column_stack([cols[f"{prefix}{j + 1}"] for j in range(n)])

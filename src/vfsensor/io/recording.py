@@ -243,7 +243,7 @@ def write_recording(folder: str | Path, camera: DepthCamera, t: Any, q: Any, dep
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or len(q) != len(t):
         raise InputError(f"q must be (N, n) with N = len(t) = {len(t)}, got {q.shape}")
-    check_time(t, "recording")
+    check_time(t, "recording", first_line=None)
     write_camera(folder / "camera.json", camera)
     names = []
     count = 0

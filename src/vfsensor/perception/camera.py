@@ -96,10 +96,11 @@ class DepthCamera:
     def check_depth(self, depth: Any) -> NDArray[np.floating]:
         """``depth`` as a float array of the camera's shape, or InputError."""
         arr = np.asarray(depth)
-        if arr.shape != self.shape or not np.issubdtype(arr.dtype, np.number):
-            raise InputError(f"depth image must be a numeric {self.height}x{self.width} array "
-                             f"(rows x columns) [m], got shape {arr.shape} dtype {arr.dtype}")
-        return arr if np.issubdtype(arr.dtype, np.floating) else arr.astype(np.float32)
+        if arr.shape != self.shape or not np.issubdtype(arr.dtype, np.floating):
+            raise InputError(f"depth image must be a float {self.height}x{self.width} array (rows x columns) "
+                             f"in metres, got shape {arr.shape} dtype {arr.dtype} (a 16-bit image in "
+                             "millimetres: read it with vfsensor.io.recording.read_depth, or divide by 1000)")
+        return arr
 
     def valid(self, depth: Any) -> NDArray[np.bool_]:
         """(H, W) mask of pixels with a reading in [min_depth, max_depth] (NaN, inf, 0 excluded)."""

@@ -39,12 +39,18 @@ def tracked_hands(hands: Any) -> Array:
 
     A row with some but not all coordinates missing is an error (InputError).
     """
-    arr = np.asarray(hands, dtype=float)
+    try:
+        arr = np.asarray(hands, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"hand positions must be numeric (k, 3) [m], got {hands!r}") from None
     if arr.ndim == 1 and arr.size % 3 == 0:
         arr = arr.reshape(-1, 3)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"hand positions must have shape (k, 3) [m], got {arr.shape}")
-    missing = ~np.isfinite(arr)
+    if np.isinf(arr).any():
+        raise InputError(f"hand positions rows {np.flatnonzero(np.isinf(arr).any(axis=1)).tolist()} "
+                         "are infinite")
+    missing = np.isnan(arr)
     partial = missing.any(axis=1) & ~missing.all(axis=1)
     if partial.any():
         raise InputError(f"hand positions rows {np.flatnonzero(partial).tolist()} are partly NaN: "

@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from vfsensor._checks import scalar
+from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
 from vfsensor.perception.camera import DepthCamera
 from vfsensor.perception.humans import HumanCluster, HumanExtractor, tracked_hands
@@ -60,10 +62,15 @@ class DepthPerception:
         human_kw: options of ``HumanExtractor`` (link_gap, min_points, band, ...).
     """
 
-    def __init__(self, robot: RobotModel, camera: DepthCamera, max_distance: float = 0.07,
+    def __init__(self, robot: str | RobotModel, camera: DepthCamera, max_distance: float = 0.07,
                  contact_gap: float = 0.015, human_distance: float = 0.08, max_points: int = 3000,
                  min_height: float | None = 0.03,
                  filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
+        robot = RobotModel.load(robot)
+        if not isinstance(camera, DepthCamera):
+            raise InputError(f"camera must be a DepthCamera, got {type(camera).__name__}")
+        if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)) or max_points < 1:
+            raise InputError(f"max_points must be a positive integer, got {max_points!r}")
         self.robot, self.camera = robot, camera
         self.localizer = ContactLocalizer(robot, max_distance)
         self.self_filter = SelfFilter(robot, camera, **(filter_kw or {}))
@@ -71,7 +78,7 @@ class DepthPerception:
         self._cluster_localizer.surface = self.localizer.surface
         self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
         self.human_distance, self.max_points = human_distance, int(max_points)
-        self.contact_gap = float(contact_gap)
+        self.contact_gap = scalar(contact_gap, "contact_gap [m]", 0.0)
         self.min_height = min_height
         self.last = FrameInfo()
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor.control import AdmittanceController, ContactInput
+from vfsensor.control import AdmittanceController
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
 from vfsensor.progress import bar
@@ -129,11 +129,7 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
     latest: list[Estimate] = []
 
     def command(w: World) -> Array:
-        state = latest[-1].state if latest else None
-        if state is None:
-            return np.zeros(w.n)
-        contacts = [ContactInput(c.link, c.point, c.force, c.kind, c.observable) for c in latest[-1].contacts]
-        return controller.update(w.t, state, contacts, CONTROL_PERIOD)
+        return controller.react(latest[-1], CONTROL_PERIOD) if latest else np.zeros(w.n)
 
     servo = VelocityServo(q0, command, period=CONTROL_PERIOD)
     next_frame = 0.0

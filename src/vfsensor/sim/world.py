@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vfsensor._checks import vector
+from vfsensor._checks import scalar, vector
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
 from vfsensor.progress import bar
@@ -222,7 +222,7 @@ class World:
         At each sample the controller sees the true state and returns drive torques, held
         until the next sample; the recording holds what the sensors gave, plus the truth.
         """
-        steps = int(round(duration / self.dt))
+        steps = round(scalar(duration, "duration [s]", 0.0, strict=True) / self.dt)
         rec = Recording(self.n)
         tau = controller(self)
         for _ in bar(range(steps + 1), "simulate", progress):
