@@ -106,3 +106,30 @@ def test_simulate_writes_a_recording_that_localize_reads(tmp_path: Path) -> None
     assert touching.sum() > 5
     error = np.hypot.reduce([located[f"c1_{a}"][touching] - truth[f"h1_p{a}"][touching] for a in "xyz"])
     assert np.median(error) < 0.01
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "push-link4", "--duration", "-1"],
+    ["simulate", "push-link4", "--duration", "nan"],
+    ["simulate", "push-link4", "--duration", "0"],
+    ["simulate", "push-link4", "--seed", "-1"],
+    ["bench", "--frames", "0"],
+])
+def test_bad_options_get_one_line(argv: list[str], tmp_path: Path, capsys) -> None:
+    if argv[0] == "simulate":
+        argv = [*argv, "--out", str(tmp_path / "x.csv")]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("option", [["--viscous", "nan"], ["--coulomb", "-1"], ["--gain", "1,2"]])
+def test_bad_observer_options(log: Path, tmp_path: Path, capsys, option: list[str]) -> None:
+    assert main(["residual", str(log), *option, "--out", str(tmp_path / "o.csv")]) == 1
+    assert "takes 1 or 7 finite values >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tare", ["-1", "nan", "100"])
+def test_bad_tare(log: Path, tmp_path: Path, capsys, tare: str) -> None:
+    assert main(["estimate", str(log), "--tare", tare, "--out", str(tmp_path / "o.csv")]) == 1
+    assert "--tare must be" in capsys.readouterr().err

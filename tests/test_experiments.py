@@ -10,7 +10,9 @@ import pytest
 
 from vfsensor import report
 from vfsensor.model import RobotModel
-from vfsensor.sim.experiments import Run, double_contact, single_contact
+from vfsensor.sim.experiments import Q0, Run, closed_loop, double_contact, ramp, single_contact, surface_point
+from vfsensor.sim.hands import Hand
+from vfsensor.sim.world import PointForce
 
 
 @pytest.fixture(scope="module")
@@ -53,3 +55,40 @@ def test_commands_and_motion_respect_the_joint_limits(single: Run, double: Run) 
 def test_contacts_are_located_on_the_touched_link(single: Run, double: Run) -> None:
     errors = np.concatenate([report.localization_errors(single), report.localization_errors(double)])
     assert errors.size > 1000 and np.median(errors) < 0.01
+
+
+def test_a_detected_collision_stops_the_robot() -> None:
+    """End to end, with the Kinect: a hand pushes link 6 (admittance), a 60 N, 15 ms hit on
+    link 4 is classified a collision by the detector, and the controller stops the arm."""
+    robot = RobotModel("lwr4")
+    wrist = surface_point(robot, Q0, 6, 0.0, np.array([0.0, 1.0, 0.0]))
+    hand = Hand(6, wrist, direction=[0.0, -1.0, 0.0], force=ramp(20.0, 0.2, 2.0), start=0.2, end=2.0)
+    arm = robot.update(Q0, np.zeros(7)).to_world(4, [0.0, 0.065, 0.15])
+    hit = PointForce(4, arm, [0.0, -60.0, 0.0], start=0.8, end=0.815, label="hit")
+    run = closed_loop([hand], 1.3, camera=True, others=(hit,))
+    t, kinds, modes = run.array("t"), np.array(run.kind), np.array(run.mode)
+    assert set(modes[(t > 0.5) & (t < 0.8)]) == {"admittance"} and not (kinds[t < 0.8] == "collision").any()
+    k_detect = int(np.flatnonzero(kinds == "collision")[0])
+    assert 0.8 <= t[k_detect] < 0.81  # classified within 10 ms of the hit
+    stopped = np.flatnonzero(modes == "stopped")
+    assert t[stopped[0]] - t[k_detect] <= 0.02 and np.all(modes[stopped[0]:] == "stopped")
+    assert not np.any(run.array("command")[stopped[0]:])
+    speed = np.abs(np.gradient(run.array("q"), t, axis=0)).max(axis=1)
+    assert speed[t > t[k_detect] + 0.1].max() < 5e-3  # only the hit's own jolt, gone in 0.1 s
+
+
+def test_demo_writes_its_figures_and_summary(tmp_path) -> None:
+    import json
+
+    from vfsensor.cli import main
+
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("return_error_mm", "posture_error_rad", "steady_error_pct"):
+        assert np.isfinite(summary["single"][key])
+    assert summary["single"]["return_error_mm"] < 2.0 and summary["single"]["posture_error_rad"] < 0.01
+    assert summary["single"]["steady_error_pct"] < 10.0
+    assert summary["double"]["first_contact_shift_mm"] < 10.0
+    assert summary["force_rms_error_pct"] < 20.0 and summary["localization_median_mm"] < 10.0
+    for name in ("single_contact.png", "double_contact.png", "camera_single_1.png", "camera_double_2.png"):
+        assert (tmp_path / name).stat().st_size > 10_000

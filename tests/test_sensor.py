@@ -87,3 +87,28 @@ def test_bad_samples() -> None:
         sensor.update(0.001, np.full(7, np.nan), np.zeros(7), np.zeros(7))
     with pytest.raises(InputError):
         sensor.update(0.002, Q, np.zeros(7), np.zeros(7), hands=np.zeros((2, 2)))
+
+
+def test_bad_arguments_are_vfsensor_errors() -> None:
+    from vfsensor.detection import ContactDetector
+    from vfsensor.errors import VfsensorError
+    from vfsensor.observer import JointFriction, MomentumObserver
+
+    for make in (lambda: MomentumObserver("lwr4", gain="abc"), lambda: ContactDetector(7, threshold="x"),
+                 lambda: JointFriction(viscous=np.nan), lambda: JointFriction(smoothing=0.0),
+                 lambda: MomentumObserver("lwr4", friction=JointFriction(viscous=[1.0, 2.0]))):
+        with pytest.raises(VfsensorError):
+            make()
+    sensor = VirtualForceSensor("lwr4")
+    with pytest.raises(InputError, match="time stamp"):
+        sensor.update("later", Q, np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError, match="no camera"):
+        sensor.update(0.0, Q, np.zeros(7), np.zeros(7), depth=np.zeros((480, 640), np.float32))
+
+
+def test_a_refused_frame_leaves_the_sensor_as_it_was() -> None:
+    sensor = VirtualForceSensor("lwr4")
+    sensor.update(0.0, Q, np.zeros(7), np.zeros(7))
+    with pytest.raises(InputError):
+        sensor.update(0.001, Q, np.zeros(7), np.zeros(7), hands=[[0.0, np.nan, 1.0]])
+    sensor.update(0.001, Q, np.zeros(7), np.zeros(7))  # the same tick again is fine

@@ -23,7 +23,7 @@ from vfsensor.progress import bar
 from vfsensor.sensor import Estimate, VirtualForceSensor
 from vfsensor.sim.controllers import VelocityServo
 from vfsensor.sim.hands import Hand
-from vfsensor.sim.world import SensorNoise, World
+from vfsensor.sim.world import Agent, SensorNoise, World
 
 Array = NDArray[np.float64]
 CONTROL_PERIOD = 5e-3  # [s] the paper's cycle
@@ -98,7 +98,7 @@ def _match(estimate: Estimate, hand: Hand, true_force: Array) -> tuple[Array, Ar
 
 def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool = True,
                 noise: SensorNoise | None = None, progress: bool = False, snapshots: tuple[float, ...] = (),
-                sensor_options: dict[str, Any] | None = None) -> Run:
+                sensor_options: dict[str, Any] | None = None, others: tuple[Agent, ...] = ()) -> Run:
     """Run admittance control at the contact point with the whole estimation pipeline.
 
     Args:
@@ -111,10 +111,11 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
         snapshots: times [s] of the camera frames to keep for figures (the first frame at
             or after each).
         sensor_options: extra keyword arguments of ``VirtualForceSensor``.
+        others: further agents acting on the robot (a collision, say), not scored as hands.
     """
     if duration <= 0:
         raise InputError(f"duration must be > 0 s, got {duration}")
-    world = World("lwr4", agents=hands, dt=1e-3, noise=noise or SensorNoise.realistic(seed=7))
+    world = World("lwr4", agents=[*hands, *others], dt=1e-3, noise=noise or SensorNoise.realistic(seed=7))
     world.reset(q0)
     sim_camera = None
     if camera:
