@@ -27,7 +27,6 @@ from vfsensor._checks import positive, time_stamp, vector
 from vfsensor.errors import InputError
 
 Array = NDArray[np.float64]
-KINDS = ("none", "intentional", "collision")
 MODES = ("norm", "joint")
 
 

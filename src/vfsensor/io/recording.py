@@ -98,7 +98,7 @@ def read_camera(path: str | Path) -> DepthCamera:
         T = np.asarray(data["T_base_camera"], dtype=float)
         nums = {k: float(data[k]) for k in ("fx", "fy", "cx", "cy")}
         w, h = data["width"], data["height"]
-        if not (isinstance(w, int) and isinstance(h, int)):
+        if not (isinstance(w, int) and isinstance(h, int)) or isinstance(w, bool) or isinstance(h, bool):
             raise LogFormatError(f"{path}: width and height must be integers [px], got {w!r}, {h!r}")
         extra = {k: float(data[k]) for k in ("min_depth", "max_depth") if k in data}
         return DepthCamera(width=w, height=h, T_base_camera=T, **nums, **extra)
@@ -212,13 +212,15 @@ def read_recording(folder: str | Path, n: int | None = None, hands: str | Path |
         if not name:
             raise LogFormatError(f"{frames}: line {i + 2}: empty depth file name")
         path = folder / name
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise LogFormatError(f"{frames}: line {i + 2}: depth file {name!r} must be a path inside the recording")
         if not path.is_file():
             raise LogFormatError(f"{frames}: line {i + 2}: depth file {name!r} not found in {folder}")
         files.append(path)
     check_time(t, str(frames))
     if not np.all(np.isfinite(q)):
         bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
-        raise LogFormatError(f"{frames}: NaN or infinite joint positions at data rows {(bad[:5] + 2).tolist()}")
+        raise LogFormatError(f"{frames}: NaN or infinite joint positions at lines {(bad[:5] + 2).tolist()}")
     hands_path = Path(hands) if hands is not None else folder / "hands.csv"
     h = read_hands(hands_path, t) if hands is not None or hands_path.is_file() else None
     return DepthRecording(folder, camera, t, q, files, h)

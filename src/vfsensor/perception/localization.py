@@ -66,13 +66,14 @@ class ContactLocalizer:
     Args:
         robot: the robot model.
         max_distance: a hand farther than this from the surface [m] is not in contact.
+        surface: the robot's surface structures, when another localizer already built them.
     """
 
-    def __init__(self, robot: RobotModel, max_distance: float = 0.05) -> None:
+    def __init__(self, robot: RobotModel, max_distance: float = 0.05, surface: RobotSurface | None = None) -> None:
         if not np.isfinite(max_distance) or max_distance <= 0:
             raise InputError(f"max_distance must be > 0 m, got {max_distance}")
         self.robot, self.max_distance = robot, float(max_distance)
-        self.surface = RobotSurface(robot)
+        self.surface = surface or RobotSurface(robot)
 
     def locate(self, q: Any, hands: Any, placements: tuple[Array, Array] | None = None) -> list[LocatedContact]:
         """Contacts of the hands at joint positions q.
@@ -109,7 +110,6 @@ class Algorithm1Localizer:
         meshes, _ = sample_surface(robot, spacing)
         self.vertices = np.vstack(meshes)
         self.vertex_link = np.concatenate([np.full(len(m), i, dtype=np.intp) for i, m in enumerate(meshes)])
-        self.bounds = np.cumsum([0] + [len(m) for m in meshes])
 
     def locate(self, q: Any, hands: Any) -> list[LocatedContact]:
         """Same contract as ``ContactLocalizer.locate``."""

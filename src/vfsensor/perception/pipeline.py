@@ -74,8 +74,8 @@ class DepthPerception:
         self.robot, self.camera = robot, camera
         self.localizer = ContactLocalizer(robot, max_distance)
         self.self_filter = SelfFilter(robot, camera, **(filter_kw or {}))
-        self._cluster_localizer = ContactLocalizer(robot, human_distance + 0.1)  # representatives lie off
-        self._cluster_localizer.surface = self.localizer.surface
+        # cluster representatives lie off the surface: a wider reach, the same structures
+        self._cluster_localizer = ContactLocalizer(robot, human_distance + 0.1, self.localizer.surface)
         self.humans = HumanExtractor(self.localizer.surface, max_distance=human_distance, **(human_kw or {}))
         self.human_distance, self.max_points = human_distance, int(max_points)
         self.contact_gap = scalar(contact_gap, "contact_gap [m]", 0.0)
