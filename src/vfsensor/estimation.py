@@ -68,6 +68,10 @@ class DampingRule:
             the noise gain at 1 / (2 lambda_max) [N/Nm].
         rank_tolerance: singular values below ``rank_tolerance * s_max`` are exact zeros
             (rank deficiency, not near-singularity).
+
+    With ``full_wrench`` the columns of J^T for moments are dimensionless while those for
+    forces are in metres, so the singular values mix both: the thresholds then compare
+    against that mixed scale (a moment column has singular values of order 1).
     """
 
     threshold: float = 5e-3
