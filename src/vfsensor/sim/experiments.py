@@ -123,7 +123,7 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
 
         sim_camera = SimDepthCamera(world, noise=DepthNoise(seed=3))
     sensor = VirtualForceSensor(world.robot, camera=None if sim_camera is None else sim_camera.camera,
-                                gain=100.0, max_distance=0.08, **(sensor_options or {}))
+                                gain=100.0, **({"max_distance": 0.08} | (sensor_options or {})))
     controller = AdmittanceController(world.robot)
     run = Run(hands, camera=None if sim_camera is None else sim_camera.camera)
     pending = sorted(snapshots)

@@ -2,8 +2,9 @@
 
 A hand is a physical body: a sphere (the palm) that collides with the robot's links,
 optionally with a forearm capsule behind it that the camera sees but that never touches
-the robot. It moves on three world-axis slide joints (no rotation), gravity compensated,
-and is driven by forces computed every physics step:
+the robot. It moves on three world-axis slide joints, gravity compensated, and the palm
+rolls freely on a ball joint (a link turning under it makes it roll rather than drag it by
+friction, as a real hand gives way); it is driven by forces computed every physics step:
 
 * approach (``start - approach`` .. ``start``): a spring-damper pulls it from its parked
   position, ``standoff`` away from the surface along the outward normal, to touching;
@@ -115,10 +116,14 @@ class Hand:
     # -- Agent protocol --------------------------------------------------------------
     def build(self, spec: mujoco.MjSpec, world: World) -> None:
         self.link = world.robot.link_index(self._link)
-        body = spec.worldbody.add_body(name=f"{self.label}_hand", pos=[0.0, 0.0, 0.0], gravcomp=1.0)
+        body = spec.worldbody.add_body(name=f"{self.label}_hand", pos=[0.0, 0.0, 0.0], gravcomp=1.0,
+                                       mass=0.05, inertia=[1e-5, 1e-5, 1e-5], explicitinertial=True)
         for axis, name in zip(np.eye(3), "xyz"):
             body.add_joint(name=f"{self.label}_slide_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis))
-        body.add_geom(name=f"{self.label}_palm", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.radius, 0, 0],
+        # the palm rolls on a ball joint, as a real hand gives way to a surface turning under it
+        palm = body.add_body(name=f"{self.label}_palm_body", gravcomp=1.0)
+        palm.add_joint(name=f"{self.label}_roll", type=mujoco.mjtJoint.mjJNT_BALL, damping=[0.002, 0.0, 0.0])
+        palm.add_geom(name=f"{self.label}_palm", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[self.radius, 0, 0],
                       mass=self.mass, contype=PUSHER_CONTYPE, conaffinity=PUSHER_CONAFFINITY,
                       rgba=list(HAND_RGBA), condim=3, friction=[0.6, 0.005, 0.0001])
         if self.forearm:  # placed along the outward normal in bind()
