@@ -38,7 +38,7 @@ def test_single_contact_complies_balances_and_returns(single: Run) -> None:
 
 def test_double_contact_leaves_the_first_point_in_place(double: Run) -> None:
     scores = report.double_scores(double)
-    assert scores["first_contact_shift_mm"] < 10.0 and scores["first_contact_raw_shift_mm"] < 10.0
+    assert scores["first_contact_shift_mm"] < 10.0 and scores["first_contact_shift_from_equilibrium_mm"] < 10.0
     assert scores["first_contact_return_error_mm"] < 2.0
     second = double.array("error", double.hands[1].label)
     assert np.nanmax(np.linalg.norm(second, axis=1)) > 0.02  # the second contact did move the arm
@@ -89,7 +89,7 @@ def test_demo_writes_its_figures_and_summary(tmp_path) -> None:
     assert summary["single"]["return_error_mm"] < 2.0 and summary["single"]["posture_error_rad"] < 0.01
     assert summary["single"]["steady_error_pct"] < 10.0
     assert summary["double"]["first_contact_shift_mm"] < 10.0
-    assert summary["double"]["first_contact_raw_shift_mm"] < 10.0
+    assert summary["double"]["first_contact_shift_from_equilibrium_mm"] < 10.0
     assert summary["force_rms_error_pct"] < 20.0 and summary["localization_median_mm"] < 10.0
     for name in ("single_contact.png", "double_contact.png", "camera_single_1.png", "camera_double_2.png"):
         assert (tmp_path / name).stat().st_size > 10_000

@@ -79,12 +79,12 @@ def _smooth(x: Array, samples: int) -> Array:
 def double_scores(run: Run, k_p: float = 350.0) -> dict[str, float]:
     """How much the first contact point moves when the second comes and goes (eq. (16)).
 
-    ``first_contact_shift_mm``: the largest displacement of the first contact point, from
+    ``first_contact_shift_mm``: the largest displacement of the first contact point from
     0.3 s before to 1 s after the second contact starts and ends (and before the first
-    hand lets go), away from the equilibrium
-    its own estimated force sets (p_c - p_d = F1^ / k_p): what the second task disturbs.
-    ``first_contact_raw_shift_mm``: the plain displacement over the same windows, which also
-    holds the change of the first hand's own force meanwhile.
+    hand lets go).
+    ``first_contact_shift_from_equilibrium_mm``: the same, measured from the equilibrium
+    the first hand's own estimated force sets (p_c - p_d = F1^ / k_p), so that a change of
+    that force meanwhile does not count: what the second task alone disturbs.
     """
     first, second = run.hands
     t, err = run.array("t"), run.array("error", first.label)
@@ -97,7 +97,7 @@ def double_scores(run: Run, k_p: float = 350.0) -> dict[str, float]:
         ref = np.searchsorted(t, event - 0.3)
         shifts.append(float(np.nanmax(np.linalg.norm(offset[window] - offset[ref], axis=1))))
         raw.append(float(np.nanmax(np.linalg.norm(err[window] - err[ref], axis=1))))
-    return {"first_contact_shift_mm": max(shifts) * 1e3, "first_contact_raw_shift_mm": max(raw) * 1e3,
+    return {"first_contact_shift_mm": max(raw) * 1e3, "first_contact_shift_from_equilibrium_mm": max(shifts) * 1e3,
             "first_contact_return_error_mm": float(np.linalg.norm(err[-1]) * 1e3)}
 
 
