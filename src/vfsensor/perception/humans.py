@@ -102,8 +102,12 @@ class HumanExtractor:
         self.min_points, self.max_clusters, self.band = min_points, max_clusters, band
         self.radius_range, self.palm_radius = radius_range, palm_radius
 
-    def extract(self, points: Array, placements: tuple[Array, Array]) -> list[HumanCluster]:
-        """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements."""
+    def extract(self, points: Array, placements: tuple[Array, Array], count: int | None = None) -> list[HumanCluster]:
+        """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements.
+
+        Returns the ``count`` (default ``max_clusters``) clusters nearest the robot, nearest first.
+        """
+        count = self.max_clusters if count is None else count
         if len(points) == 0:
             return []
         res = self.surface.query(None, points, placements, reach=self.max_distance)
@@ -120,7 +124,7 @@ class HumanExtractor:
         # robust nearest distance of each cluster: noisy depths scatter both ways
         closest = {c: float(np.percentile(dist[labels == c], 2.0)) for c in big}
         # the clusters nearest the robot are the touching ones (not, e.g., an arm passing by)
-        order = sorted(big, key=lambda c: closest[c])[: self.max_clusters]
+        order = sorted(big, key=lambda c: closest[c])[:count]
         out = []
         for c in order:
             sel = labels == c

@@ -48,6 +48,13 @@ class DepthPerception:
     image, the human points near the robot are clustered (at most two clusters), and each
     cluster's representative point is localized.
 
+    A forearm pointing at the camera hides its own palm: the few palm points left form a
+    small cluster, and the forearm's near end, if it passes close to a link, is a second
+    cluster that looks like a touching palm. So when more clusters touch than there are
+    hands, a cluster clearly in front of another one's image region (their depth-continuous
+    image regions border each other, the first nearer the camera by ``occlusion_jump``) is
+    taken as the forearm hiding that palm and dropped.
+
     Args:
         robot: the robot model.
         camera: the calibrated depth camera.
@@ -60,12 +67,16 @@ class DepthPerception:
             table the robot stands on and are ignored (None: keep all).
         filter_kw: options of ``SelfFilter`` (margin, sigma_coef, k_sigma, ...).
         human_kw: options of ``HumanExtractor`` (link_gap, min_points, band, ...).
+        edge_jump: neighbouring pixels whose depths differ by more than this [m] belong to
+            different surfaces (about 3 depth-noise sigmas of a pixel difference at 3 m).
+        occlusion_jump: a cluster this much nearer the camera [m] than a bordering one hides it.
     """
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera, max_distance: float = 0.07,
                  contact_gap: float = 0.015, human_distance: float = 0.08, max_points: int = 3000,
                  min_height: float | None = 0.03,
-                 filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None) -> None:
+                 filter_kw: dict[str, Any] | None = None, human_kw: dict[str, Any] | None = None,
+                 edge_jump: float = 0.06, occlusion_jump: float = 0.08) -> None:
         robot = RobotModel.load(robot)
         if not isinstance(camera, DepthCamera):
             raise InputError(f"camera must be a DepthCamera, got {type(camera).__name__}")
@@ -80,6 +91,8 @@ class DepthPerception:
         self.human_distance, self.max_points = human_distance, int(max_points)
         self.contact_gap = scalar(contact_gap, "contact_gap [m]", 0.0)
         self.min_height = min_height
+        self.edge_jump = scalar(edge_jump, "edge_jump [m]", 0.0)
+        self.occlusion_jump = scalar(occlusion_jump, "occlusion_jump [m]", 0.0)
         self.last = FrameInfo()
 
     def close(self) -> None:
@@ -111,6 +124,59 @@ class DepthPerception:
             pts = pts[np.linspace(0, len(pts) - 1, self.max_points).astype(int)]
         return pts
 
+    def drop_occluders(self, clusters: list[HumanCluster], depth: NDArray[np.floating],
+                       result: FilterResult) -> list[HumanCluster]:
+        """The clusters without those in front of another one (a forearm hiding its palm).
+
+        Each cluster's image region is the depth-continuous surface (no neighbour jump over
+        ``edge_jump``) of non-robot pixels holding its points; a cluster is in front of another
+        when the other's region borders its own and lies ``occlusion_jump`` farther away there.
+        """
+        r0, r1, c0, c1 = result.roi
+        pix = []
+        for c in clusters:
+            uv, _ = self.camera.project(c.points)
+            pix.append((np.clip(np.rint(uv[:, 1]).astype(int), r0, r1 - 1),
+                        np.clip(np.rint(uv[:, 0]).astype(int), c0, c1 - 1)))
+        # work in the clusters' bounding box (with room for their regions around it)
+        pad = 40
+        rows = np.concatenate([p[0] for p in pix])
+        cols = np.concatenate([p[1] for p in pix])
+        b0, b1 = max(r0, int(rows.min()) - pad), min(r1, int(rows.max()) + pad + 1)
+        a0, a1 = max(c0, int(cols.min()) - pad), min(c1, int(cols.max()) + pad + 1)
+        z = depth[b0:b1, a0:a1].astype(float)
+        with np.errstate(invalid="ignore"):
+            z = np.where((z >= self.camera.min_depth) & (z <= self.camera.max_depth)
+                         & ~result.robot[b0:b1, a0:a1], z, np.nan)
+            jump_r = np.abs(np.diff(z, axis=0)) > self.edge_jump
+            jump_c = np.abs(np.diff(z, axis=1)) > self.edge_jump
+        edge = ~np.isfinite(z)
+        edge[1:] |= jump_r
+        edge[:-1] |= jump_r
+        edge[:, 1:] |= jump_c
+        edge[:, :-1] |= jump_c
+        labels, count = ndimage.label(~edge)
+        regions = []
+        for r, c in pix:
+            ids = np.unique(labels[r - b0, c - a0])
+            table = np.zeros(count + 1, dtype=bool)
+            table[ids[ids > 0]] = True
+            regions.append(table[labels])
+        grow = np.ones((5, 5), dtype=bool)  # across an edge band of up to 4 px
+        front = set()
+        for i, mine in enumerate(regions):
+            if not mine.any():
+                continue
+            border = ndimage.binary_dilation(mine, grow) & ~mine
+            for j, other in enumerate(regions):
+                theirs = other & border & ~mine
+                if i == j or theirs.sum() < 3:
+                    continue
+                near = ndimage.binary_dilation(theirs, grow) & mine
+                if near.any() and np.median(z[theirs]) - np.median(z[near]) > self.occlusion_jump:
+                    front.add(i)
+        return [c for k, c in enumerate(clusters) if k not in front]
+
     def process(self, q: Any, depth: Any, hands: Any = None) -> list[LocatedContact]:
         """Contacts in one frame.
 
@@ -138,11 +204,16 @@ class DepthPerception:
             return contacts
         info.filter = self.self_filter.apply(q, D, placements, pad=self.human_distance)
         t1 = time.perf_counter()
-        info.clusters = self.humans.extract(self.candidates(D, info.filter), placements)
-        t2 = time.perf_counter()
+        hands_max = self.humans.max_clusters
+        # a couple of spare clusters: a forearm in front of a hidden palm may take a hand's place
+        info.clusters = self.humans.extract(self.candidates(D, info.filter), placements, count=hands_max + 2)
         # a cluster touches when its estimated gap to the robot is below contact_gap; its
         # representative (the fitted palm centre) lies a palm radius out
         touching = [c for c in info.clusters if c.gap <= self.contact_gap]
+        if len(touching) > hands_max:
+            touching = self.drop_occluders(touching, D, info.filter)
+        touching = touching[:hands_max]
+        t2 = time.perf_counter()
         h = np.array([c.representative for c in touching]).reshape(-1, 3)
         contacts = self._cluster_localizer.locate(q, h, placements)
         t3 = time.perf_counter()
