@@ -1,12 +1,14 @@
 """Localization accuracy and self-filter quality on simulated noisy Kinect frames.
 
-``python bench/accuracy.py [EPISODES] [--figure DIR]``: EPISODES (default 10) episodes of
-1.5 s each with one hand, and as many with two hands, touching random points of links
+``python bench/accuracy.py [EPISODES] [--figure DIR] [--seed S] [--out FILE]``: EPISODES
+(default 10) episodes of 1.5 s each with one hand (scene seed S + 1, default S = 100), and
+as many with two hands (seed S + 2), touching random points of links
 3..7; contact point error against MuJoCo's true contact point (median, 95th percentile),
 link right, with tracker hands (exact palm centres, and with 5 mm of tracker noise) and
 with hands found in the depth image (nominal palm radius 4.5 cm = the simulated palm's,
 a wrong nominal 4.0 cm, and a free radius); robot pixels left and hand pixels removed by
-the self-filter (segmentation as ground truth).
+the self-filter (segmentation as ground truth). The figures are printed as JSON and, with
+``--out``, written to FILE.
 """
 
 from __future__ import annotations
@@ -83,11 +85,20 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    fig_dir = Path(sys.argv[sys.argv.index("--figure") + 1]) if "--figure" in sys.argv else None
+    args = sys.argv[1:]
+    options: dict[str, str] = {}
+    for name in ("--figure", "--seed", "--out"):
+        if name in args:
+            i = args.index(name)
+            options[name] = args[i + 1]
+            del args[i: i + 2]
+    fig_dir = Path(options["--figure"]) if "--figure" in options else None
     if fig_dir is not None:
-        args = [a for a in args if a != str(fig_dir)]
         fig_dir.mkdir(parents=True, exist_ok=True)
     episodes = int(args[0]) if args else 10
-    results = {f"{h}_hand": evaluate(h, episodes, seed=100 + h, figure=fig_dir) for h in (1, 2)}
-    print(json.dumps(results, indent=2))
+    base = int(options.get("--seed", 100))
+    results = {f"{h}_hand": evaluate(h, episodes, seed=base + h, figure=fig_dir) for h in (1, 2)}
+    text = json.dumps(results, indent=2)
+    print(text)
+    if "--out" in options:
+        Path(options["--out"]).write_text(text + "\n")

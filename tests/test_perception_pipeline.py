@@ -8,7 +8,10 @@ import pytest
 
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
+from vfsensor.perception.camera import DepthCamera
+from vfsensor.perception.humans import HumanCluster
 from vfsensor.perception.pipeline import DepthPerception
+from vfsensor.perception.self_filter import FilterResult
 from vfsensor.sim.hands import TouchFrame, simulate_touches
 
 
@@ -47,12 +50,10 @@ def test_tracker_hands_localization(scored) -> None:
 
 
 def test_depth_hands_localization(scored) -> None:
-    # hands found in the noisy depth (std 1.5e-3 z^2, 1.4 cm at 3 m) by a palm-sphere fit;
-    # a palm mostly hidden (behind its forearm, or in front of the arm within the filter's
-    # margin) can be missed for a whole touch, hence the looser link rate
+    # hands found in the noisy depth (std 1.5e-3 z^2, 1.4 cm at 3 m) by a palm-sphere fit
     e = scored["depth"]
     assert np.median(e) < 0.01 and np.percentile(e, 95, method="nearest") < 0.02
-    assert np.mean(scored["depth_link"]) >= 0.95
+    assert np.mean(scored["depth_link"]) >= 0.99
 
 
 def test_self_filter_against_segmentation(scored) -> None:
@@ -61,9 +62,62 @@ def test_self_filter_against_segmentation(scored) -> None:
     assert hand_removed / hand < 0.005
 
 
-def test_bad_input(lwr4: RobotModel) -> None:
-    from vfsensor.perception.camera import DepthCamera
+def _capsule_surface(a: np.ndarray, b: np.ndarray, radius: float, spacing: float = 0.002) -> np.ndarray:
+    """Points (N, 3) [m] every ~``spacing`` on a capsule from a to b (a sphere when a == b)."""
+    n = int(4 * np.pi * radius ** 2 / spacing ** 2)
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + 5 ** 0.5) * k  # Fibonacci sphere
+    ball = radius * np.column_stack([np.sqrt(1 - z ** 2) * np.cos(phi), np.sqrt(1 - z ** 2) * np.sin(phi), z])
+    length = float(np.linalg.norm(b - a))
+    if length == 0:
+        return a + ball
+    u = (b - a) / length
+    s = np.linspace(0.0, 1.0, max(int(length / spacing), 2))[:, None]
+    side = (a + s * (b - a))[:, None, :] + ball[None] - (ball @ u)[None, :, None] * u
+    return np.vstack([a + ball, b + ball, side.reshape(-1, 3)])
 
+
+def test_forearm_hiding_its_palm_is_dropped(lwr4: RobotModel) -> None:
+    # a palm whose forearm points at the camera (only a rim of it visible) and a second hand
+    # with its forearm to the side, as z-buffered depth; clusters cut out around the true parts
+    cam = DepthCamera.from_fovy(45.6, 320, 240, np.eye(4))  # looking along +z
+    palm, other = np.array([0.0, 0.0, 2.5]), np.array([0.45, 0.0, 2.5])
+    toward = np.array([0.25, 0.0, -1.0]) / np.linalg.norm([0.25, 0.0, -1.0])
+    elbow_end = palm + 0.305 * toward
+    side = np.array([1.0, 0.0, 0.0])
+    scene = np.vstack([_capsule_surface(palm, palm, 0.045), _capsule_surface(palm + 0.065 * toward, elbow_end, 0.036),
+                       _capsule_surface(other, other, 0.045),
+                       _capsule_surface(other + 0.065 * side, other + 0.3 * side, 0.036)])
+    depth = cam.depth_image(scene)
+    pts, _, _ = cam.to_points(depth)
+
+    def cluster(centre: np.ndarray, reach: float) -> HumanCluster:
+        sel = pts[np.linalg.norm(pts - centre, axis=1) < reach]
+        return HumanCluster(sel, np.zeros(len(sel)), np.ones(len(sel), dtype=np.intp), centre, 0.0)
+
+    hidden, forearm, seen = cluster(palm, 0.05), cluster(elbow_end, 0.045), cluster(other, 0.05)
+    assert 10 < len(hidden.points) < 0.5 * len(seen.points) and len(forearm.points) > 30
+    no_robot = FilterResult(np.zeros(cam.shape, dtype=bool), np.full(cam.shape, np.inf, dtype=np.float32),
+                            (0, cam.height, 0, cam.width))
+    p = DepthPerception(lwr4, cam)
+    try:
+        kept = p.drop_occluders([forearm, hidden, seen], depth, no_robot)
+        assert [c.representative.tolist() for c in kept] == [palm.tolist(), other.tolist()]
+        # the palms alone: neither is in front of the other
+        assert len(p.drop_occluders([hidden, seen], depth, no_robot)) == 2
+        # a separate hand 20 cm nearer the camera is not in front of the hidden palm
+        near = _capsule_surface(other - [0.0, 0.0, 0.2], other - [0.0, 0.0, 0.2], 0.045)
+        depth2 = cam.depth_image(np.vstack([scene, near]))
+        pts2, _, _ = cam.to_points(depth2)
+        sel = pts2[np.linalg.norm(pts2 - (other - [0.0, 0.0, 0.2]), axis=1) < 0.05]
+        closer = HumanCluster(sel, np.zeros(len(sel)), np.ones(len(sel), dtype=np.intp), other, 0.0)
+        assert len(p.drop_occluders([hidden, closer], depth2, no_robot)) == 2
+    finally:
+        p.close()
+
+
+def test_bad_input(lwr4: RobotModel) -> None:
     cam = DepthCamera.from_fovy(45.6, 64, 48, np.eye(4))
     p = DepthPerception(lwr4, cam)
     try:

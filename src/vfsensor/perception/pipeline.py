@@ -51,9 +51,9 @@ class DepthPerception:
     A forearm pointing at the camera hides its own palm: the few palm points left form a
     small cluster, and the forearm's near end, if it passes close to a link, is a second
     cluster that looks like a touching palm. So when more clusters touch than there are
-    hands, a cluster clearly in front of another one's image region (their depth-continuous
-    image regions border each other, the first nearer the camera by ``occlusion_jump``) is
-    taken as the forearm hiding that palm and dropped.
+    hands, a cluster clearly in front of another one of the same body (their depth-continuous
+    image regions are one or border each other, the first nearer the camera by
+    ``occlusion_jump``) is taken as the forearm hiding that palm and dropped.
 
     Args:
         robot: the robot model.
@@ -126,55 +126,49 @@ class DepthPerception:
 
     def drop_occluders(self, clusters: list[HumanCluster], depth: NDArray[np.floating],
                        result: FilterResult) -> list[HumanCluster]:
-        """The clusters without those in front of another one (a forearm hiding its palm).
+        """The clusters without those in front of another one of the same body (a forearm
+        hiding its palm).
 
         Each cluster's image region is the depth-continuous surface (no neighbour jump over
-        ``edge_jump``) of non-robot pixels holding its points; a cluster is in front of another
-        when the other's region borders its own and lies ``occlusion_jump`` farther away there.
+        ``edge_jump``) of non-robot pixels holding its points. A cluster is in front of
+        another when their regions are one surface or border each other and its points are
+        ``occlusion_jump`` nearer the camera (median depths).
         """
         r0, r1, c0, c1 = result.roi
-        pix = []
+        pix, z_med = [], []
         for c in clusters:
-            uv, _ = self.camera.project(c.points)
+            uv, z = self.camera.project(c.points)
             pix.append((np.clip(np.rint(uv[:, 1]).astype(int), r0, r1 - 1),
                         np.clip(np.rint(uv[:, 0]).astype(int), c0, c1 - 1)))
-        # work in the clusters' bounding box (with room for their regions around it)
+            z_med.append(float(np.median(z)))
+        # work in the clusters' bounding box, with room for their regions around it
         pad = 40
         rows = np.concatenate([p[0] for p in pix])
         cols = np.concatenate([p[1] for p in pix])
         b0, b1 = max(r0, int(rows.min()) - pad), min(r1, int(rows.max()) + pad + 1)
         a0, a1 = max(c0, int(cols.min()) - pad), min(c1, int(cols.max()) + pad + 1)
-        z = depth[b0:b1, a0:a1].astype(float)
+        z_img = depth[b0:b1, a0:a1].astype(float)
         with np.errstate(invalid="ignore"):
-            z = np.where((z >= self.camera.min_depth) & (z <= self.camera.max_depth)
-                         & ~result.robot[b0:b1, a0:a1], z, np.nan)
-            jump_r = np.abs(np.diff(z, axis=0)) > self.edge_jump
-            jump_c = np.abs(np.diff(z, axis=1)) > self.edge_jump
-        edge = ~np.isfinite(z)
+            valid = (z_img >= self.camera.min_depth) & (z_img <= self.camera.max_depth) & ~result.robot[b0:b1, a0:a1]
+            z_img = np.where(valid, z_img, np.nan)
+            jump_r = np.abs(np.diff(z_img, axis=0)) > self.edge_jump
+            jump_c = np.abs(np.diff(z_img, axis=1)) > self.edge_jump
+        edge = ~valid
         edge[1:] |= jump_r
         edge[:-1] |= jump_r
         edge[:, 1:] |= jump_c
         edge[:, :-1] |= jump_c
         labels, count = ndimage.label(~edge)
-        regions = []
+        grow = np.ones((5, 5), dtype=bool)  # across an edge band of up to 4 px
+        regions, grown = [], []
         for r, c in pix:
             ids = np.unique(labels[r - b0, c - a0])
             table = np.zeros(count + 1, dtype=bool)
             table[ids[ids > 0]] = True
             regions.append(table[labels])
-        grow = np.ones((5, 5), dtype=bool)  # across an edge band of up to 4 px
-        front = set()
-        for i, mine in enumerate(regions):
-            if not mine.any():
-                continue
-            border = ndimage.binary_dilation(mine, grow) & ~mine
-            for j, other in enumerate(regions):
-                theirs = other & border & ~mine
-                if i == j or theirs.sum() < 3:
-                    continue
-                near = ndimage.binary_dilation(theirs, grow) & mine
-                if near.any() and np.median(z[theirs]) - np.median(z[near]) > self.occlusion_jump:
-                    front.add(i)
+            grown.append(ndimage.binary_dilation(regions[-1], grow))
+        front = {i for i in range(len(clusters)) for j in range(len(clusters))
+                 if i != j and z_med[j] - z_med[i] > self.occlusion_jump and (grown[i] & regions[j]).any()}
         return [c for k, c in enumerate(clusters) if k not in front]
 
     def process(self, q: Any, depth: Any, hands: Any = None) -> list[LocatedContact]:
