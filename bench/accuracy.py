@@ -44,6 +44,7 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
         tracked_noisy = perception.process(f.q, f.depth, noisy_hands)
         others = {k: p.process(f.q, f.depth) for k, p in variants.items()}
         found = perception.process(f.q, f.depth)
+        assert perception.last.filter is not None  # depth-only processing ran the self-filter
         mask = perception.last.filter.robot
         robot_px, hand_px = (f.link >= 0) & (f.depth > 0), (f.hand > 0) & (f.depth > 0)
         pixels += [(robot_px & ~mask).sum(), robot_px.sum(), (hand_px & mask).sum(), hand_px.sum()]
@@ -57,11 +58,11 @@ def evaluate(hands: int, episodes: int, seed: int, figure: Path | None = None) -
             for key, contacts, hand in (("tracker", tracked, f.hands[k]), ("tracker_noise5mm", tracked_noisy,
                                                                            noisy_hands[k])):
                 mine = [c for c in contacts if np.array_equal(c.source, hand)]
-                err[key].append(np.linalg.norm(mine[0].point - truth) if mine else np.inf)
+                err[key].append(float(np.linalg.norm(mine[0].point - truth)) if mine else np.inf)
                 link[key].append(bool(mine) and mine[0].link == f.truth_link[k])
             for key, contacts in (("depth", found), *others.items()):
                 near = min(contacts, key=lambda c: np.linalg.norm(c.point - truth)) if contacts else None
-                err[key].append(np.linalg.norm(near.point - truth) if near else np.inf)
+                err[key].append(float(np.linalg.norm(near.point - truth)) if near else np.inf)
                 link[key].append(near is not None and near.link == f.truth_link[k])
         if figure is not None and not drawn and len(touching) == hands and f.t % 1.5 > 0.8:
             plot_perception(figure / f"perception_{hands}hand.png", f.camera, f.depth, perception.last, found,

@@ -24,6 +24,7 @@ def scored(request: pytest.FixtureRequest, lwr4: RobotModel) -> dict[str, np.nda
     for f in frames:
         tracked = perception.process(f.q, f.depth, f.hands)
         found = perception.process(f.q, f.depth)
+        assert perception.last.filter is not None
         mask = perception.last.filter.robot
         robot, hand = (f.link >= 0) & (f.depth > 0), (f.hand > 0) & (f.depth > 0)
         out["pixels"].append([(robot & ~mask).sum(), robot.sum(), (hand & mask).sum(), hand.sum()])
