@@ -13,7 +13,10 @@ noisy depth, a free radius and the centre's position along the view ray are near
 interchangeable (the fit comes out small and too close to the camera); a nominal palm
 radius (``palm_radius``, default 4.5 cm) removes that ambiguity and is the default.
 When the fit is implausible (free radius outside ``radius_range``), the mean of the
-points within ``band`` of the nearest one is used instead.
+points within ``band`` of the nearest one is used instead. A forearm lying along the robot
+joins its palm in one cluster, and its points may be the nearest: in a cluster larger than
+one palm neighbourhood, fits are also tried around seeds spread over the cluster (farthest
+point sampling) and the most sphere-like one (least RMS residual) is the palm.
 """
 
 from __future__ import annotations
@@ -90,17 +93,21 @@ class HumanExtractor:
         band: the fallback representative averages the points within ``band`` [m] of the nearest.
         radius_range: plausible radii [m] of the freely fitted sphere.
         palm_radius: nominal palm radius [m] for the fit, or None to fit the radius too.
+        multi_seed: in clusters larger than a palm, pick the most sphere-like of fits spread
+            over the cluster (else only the fit around the point nearest the robot).
     """
 
     def __init__(self, surface: RobotSurface, max_distance: float = 0.08, link_gap: float = 0.03,
                  min_points: int = 15, max_clusters: int = 2, band: float = 0.01,
-                 radius_range: tuple[float, float] = (0.02, 0.15), palm_radius: float | None = 0.045) -> None:
+                 radius_range: tuple[float, float] = (0.02, 0.15), palm_radius: float | None = 0.045,
+                 multi_seed: bool = True) -> None:
         if not (max_distance > 0 and link_gap > 0 and min_points >= 1 and max_clusters >= 1 and band >= 0):
             raise InputError("human extraction needs max_distance, link_gap > 0, min_points, max_clusters >= 1, "
                              "band >= 0")
         self.surface, self.max_distance, self.link_gap = surface, max_distance, link_gap
         self.min_points, self.max_clusters, self.band = min_points, max_clusters, band
         self.radius_range, self.palm_radius = radius_range, palm_radius
+        self.multi_seed = multi_seed
 
     def extract(self, points: Array, placements: tuple[Array, Array], count: int | None = None) -> list[HumanCluster]:
         """Clusters of the candidate (non-robot) points (N, 3) [m] near the robot at the placements.
@@ -131,10 +138,12 @@ class HumanExtractor:
             d = dist[sel]
             lo = closest[c]
             # fit the palm where the cluster is nearest the robot, not the arm behind it
-            nearest = pts[sel][np.argmin(np.abs(d - lo))]
+            P = pts[sel]
+            nearest = int(np.argmin(np.abs(d - lo)))
             scale = self.palm_radius if self.palm_radius is not None else self.radius_range[1] / 2
-            local = np.linalg.norm(pts[sel] - nearest, axis=1) <= 2.5 * scale
-            fit = self.fit_centre(pts[sel][local])
+            fit = self.fit_centre(P[np.linalg.norm(P - P[nearest], axis=1) <= 2.5 * scale])
+            if self.multi_seed:
+                fit = self._best_palm(P, nearest, 2.5 * scale, fit)
             if fit is None:
                 rep, gap = pts[sel][d <= lo + self.band].mean(axis=0), float(lo)
             else:
@@ -142,6 +151,34 @@ class HumanExtractor:
                 gap = float(self.surface.query(None, rep, placements).distance[0]) - fit[1]
             out.append(HumanCluster(pts[sel], d, link[sel], rep, gap))
         return out
+
+    def _best_palm(self, P: Array, nearest: int, reach: float,
+                   fit: tuple[Array, float] | None) -> tuple[Array, float] | None:
+        """In a cluster larger than one palm (a palm and its forearm lying along the robot),
+        the most sphere-like of the fits around seeds spread over the cluster."""
+        d_seed = np.linalg.norm(P - P[nearest], axis=1)
+        if (d_seed > reach).sum() < self.min_points:
+            return fit
+        best, best_rms = fit, self._rms(P, d_seed <= reach, fit)
+        for _ in range(12):
+            if d_seed.max() < reach / 2:
+                break
+            s = int(np.argmax(d_seed))
+            d_s = np.linalg.norm(P - P[s], axis=1)
+            local = d_s <= reach
+            f = self.fit_centre(P[local])
+            r = self._rms(P, local, f)
+            if r < best_rms:
+                best, best_rms = f, r
+            d_seed = np.minimum(d_seed, d_s)
+        return best
+
+    @staticmethod
+    def _rms(P: Array, local: NDArray[np.bool_], fit: tuple[Array, float] | None) -> float:
+        """RMS distance [m] of the local points to the fitted sphere (inf without a fit)."""
+        if fit is None:
+            return np.inf
+        return float(np.sqrt(np.mean((np.linalg.norm(P[local] - fit[0], axis=1) - fit[1]) ** 2)))
 
     def fit_centre(self, points: Array) -> tuple[Array, float] | None:
         """Centre (3,) and radius [m] of a sphere fitted to ``points`` (N, 3), or None if implausible."""
