@@ -10,15 +10,16 @@ from numpy.typing import NDArray
 from vfsensor.errors import InputError
 
 
-def vector(value: Any, size: int, name: str) -> NDArray[np.float64]:
-    """Return ``value`` as a finite float vector of ``size`` entries, or raise InputError."""
+def vector(value: Any, size: int, name: str, finite: bool = True) -> NDArray[np.float64]:
+    """Return ``value`` as a float vector of ``size`` entries (finite unless ``finite`` is
+    False), or raise InputError."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {value!r}") from exc
     if arr.shape != (size,):
         raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         raise InputError(f"{name} contains NaN or infinite values: {arr}")
     return arr
 

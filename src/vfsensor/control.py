@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import positive, scalar
+from vfsensor._checks import positive, scalar, vector
 
 if TYPE_CHECKING:
     from vfsensor.sensor import Estimate
@@ -63,13 +63,13 @@ class ContactInput:
     observable: bool = True
 
     def __post_init__(self) -> None:
-        point = _vec3(self.point, f"contact point on link {self.link!r}", finite=True)
+        point = vector(self.point, 3, f"contact point on link {self.link!r}")
         if self.kind not in KINDS:
             raise InputError(f"contact kind must be one of {KINDS}, got {self.kind!r}")
         if not isinstance(self.observable, (bool, np.bool_)):
             raise InputError(f"contact 'observable' must be a bool, got {self.observable!r}")
         used = self.kind == "intentional" and bool(self.observable)
-        force = _vec3(self.force, f"contact force on link {self.link!r}", finite=used)
+        force = vector(self.force, 3, f"contact force on link {self.link!r}", finite=used)
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "force", force)
         object.__setattr__(self, "observable", bool(self.observable))
@@ -78,18 +78,6 @@ class ContactInput:
     def drives(self) -> bool:
         """True if this contact is an admittance input (intentional and observable)."""
         return self.kind == "intentional" and self.observable
-
-
-def _vec3(value: Any, name: str, finite: bool) -> Array:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {value!r}") from exc
-    if arr.shape != (3,):
-        raise InputError(f"{name} must have shape (3,), got {arr.shape}")
-    if finite and not np.all(np.isfinite(arr)):
-        raise InputError(f"{name} contains NaN or infinite values: {arr}")
-    return arr
 
 
 @dataclass

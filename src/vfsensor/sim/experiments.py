@@ -22,7 +22,7 @@ from vfsensor.model import RobotModel
 from vfsensor.progress import bar
 from vfsensor.sensor import Estimate, VirtualForceSensor
 from vfsensor.sim.controllers import VelocityServo
-from vfsensor.sim.hands import Hand
+from vfsensor.sim.hands import Hand, smoothstep
 from vfsensor.sim.world import Agent, SensorNoise, World
 
 Array = NDArray[np.float64]
@@ -34,12 +34,7 @@ Q0 = np.array([0.0, 0.55, 0.0, -1.35, 0.0, 0.75, 0.0])
 
 def ramp(peak: float, start: float, end: float, rise: float = 0.3) -> Callable[[float], float]:
     """A push profile [N]: smooth rise to ``peak`` after ``start``, smooth fall before ``end``."""
-    def force(t: float) -> float:
-        up = np.clip((t - start) / rise, 0.0, 1.0)
-        down = np.clip((end - t) / rise, 0.0, 1.0)
-        s = min(up, down)
-        return float(peak * s * s * (3 - 2 * s))
-    return force
+    return lambda t: peak * smoothstep(min(t - start, end - t) / rise)
 
 
 def surface_point(robot: RobotModel, q: Array, link: int, along: float, side: Array) -> Array:

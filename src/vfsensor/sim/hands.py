@@ -63,10 +63,11 @@ def _constant(value: float) -> Callable[[float], float]:
 
 def _ramp(value: float, start: float, rise: float = 0.1) -> Callable[[float], float]:
     """A force profile rising smoothly from 0 at ``start`` to ``value`` [N] in ``rise`` [s]."""
-    return lambda t: value * _smooth((t - start) / rise)
+    return lambda t: value * smoothstep((t - start) / rise)
 
 
-def _smooth(s: float) -> float:
+def smoothstep(s: float) -> float:
+    """0 below 0, 1 above 1, the smooth cubic 3 s^2 - 2 s^3 in between."""
     s = min(max(s, 0.0), 1.0)
     return s * s * (3 - 2 * s)
 
@@ -170,16 +171,16 @@ class Hand:
     def contact_target(self, world: World, t: float) -> Array:
         """The target contact point [m] on the link at time t, base frame."""
         R, p = world.link_pose(self.link)
-        frac = _smooth((t - self.start) / (self.end - self.start))
+        frac = smoothstep((t - self.start) / (self.end - self.start))
         return R @ (self.local + frac * self.slide_local) + p
 
     def target(self, world: World, t: float) -> Array:
         """Where the position spring pulls the palm centre [m] outside the press phase."""
         touching = self.contact_target(world, t) - self.direction * self.radius
         if t < self.start:
-            gap = self.standoff * (1.0 - _smooth((t - self.start + self.approach) / self.approach))
+            gap = self.standoff * (1.0 - smoothstep((t - self.start + self.approach) / self.approach))
         else:
-            gap = self.standoff * _smooth((t - self.end) / self.approach)
+            gap = self.standoff * smoothstep((t - self.end) / self.approach)
         return touching - self.direction * gap
 
     def pressing(self, t: float) -> bool:
