@@ -206,5 +206,7 @@ class ContactDetector:
             self.detection = NO_CONTACT
         else:
             kind = "collision" if self._collision else "intentional"
-            self.detection = Detection(True, self._link, kind, self._onset)
+            last = self.detection
+            if last.link != self._link or last.kind != kind or last.onset != self._onset:  # else: the same verdict
+                self.detection = Detection(True, self._link, kind, self._onset)
         return self.detection

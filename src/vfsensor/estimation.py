@@ -42,7 +42,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -112,6 +113,9 @@ class DampingRule:
 class ForceEstimate:
     """The estimated contact forces and what can and cannot be known of them.
 
+    The estimate keeps the factors of the (whitened) stacked J^T = U diag(s) V^T that it was
+    solved with; the projector, covariance and gain are derived from them on first use.
+
     Attributes:
         forces: (k, 3) estimated force [N] per contact, base frame.
         moments: (k, 3) estimated moment [Nm] per contact with ``full_wrench``, else None.
@@ -133,10 +137,32 @@ class ForceEstimate:
     rank: int
     condition: float
     damping: float
-    observable: np.ndarray
-    covariance: np.ndarray
-    unobservable_basis: np.ndarray
-    gain: np.ndarray
+    _factors: tuple[Array, Array, Array, Array | None, Array | float] = field(repr=False, compare=False)
+    # (U_r (n, rank), filtered 1/s (rank,), Vt (m, m), joint weights or None, residual variance)
+
+    @cached_property
+    def observable(self) -> Array:
+        """(m, m) projector onto the observable subspace (see the class doc)."""
+        V_r = self._factors[2][: self.rank].T
+        return V_r @ V_r.T
+
+    @cached_property
+    def gain(self) -> Array:
+        """(m, n) the linear map actually applied, x^ = gain @ r."""
+        U_r, inv, Vt, weight, _ = self._factors
+        gain = (Vt[: self.rank].T * inv) @ U_r.T
+        return gain if weight is None else gain * weight
+
+    @cached_property
+    def covariance(self) -> Array:
+        """(m, m) covariance of the stacked estimate [N^2, N^2 m, N^2 m^2] (see the class doc)."""
+        var, gain = self._factors[4], self.gain
+        return (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
+
+    @cached_property
+    def unobservable_basis(self) -> Array:
+        """(m, m - rank) orthonormal basis of the null space of J^T."""
+        return self._factors[2][self.rank:].T  # Vt is (m, m): thin only when m <= n
 
     @property
     def stacked(self) -> Array:
@@ -170,8 +196,13 @@ class ForceEstimate:
 
     def force_std(self) -> Array:
         """(k, 3) standard deviation [N] of each estimated force component."""
-        std = np.sqrt(np.maximum(self.covariance.diagonal(), 0.0)).reshape(-1, self.block)
-        return std[:, :3]
+        U_r, inv, Vt, weight, var = self._factors
+        if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
+            V_r = Vt[: self.rank].T
+            diagonal = (V_r * V_r) @ (inv * inv) * var
+        else:
+            diagonal = self.covariance.diagonal()
+        return np.sqrt(np.maximum(diagonal, 0.0)).reshape(-1, self.block)[:, :3]
 
 
 def _stacked(estimate: ForceEstimate, true_stacked: Any) -> Array:
@@ -259,6 +290,62 @@ _STD_FLOOR = 1e-3  # a zero std among nonzero ones counts as this fraction of th
 METHODS = ("map", "damped")
 
 
+class ForceEstimator:
+    """Eqs. (10)/(11) with the noise model and the regularization fixed once: what
+    ``estimate_forces`` computes, without re-checking its settings at every call (the
+    sensor builds one and calls ``estimate`` every tick).
+
+    Args: as ``estimate_forces`` (residual_std, method, damping, force_scale, full_wrench).
+    """
+
+    def __init__(self, n: int, residual_std: float | np.ndarray = 0.0, method: str = "damped",
+                 damping: DampingRule | None = None, force_scale: float = 50.0,
+                 full_wrench: bool = False) -> None:
+        if method not in METHODS:
+            raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        rule = _DEFAULT_RULE if damping is None else damping
+        if not isinstance(rule, DampingRule):
+            raise InputError(f"damping must be a DampingRule or None, got {damping!r}")
+        if not (np.isfinite(force_scale) and force_scale > 0):
+            raise InputError(f"force_scale must be a finite number > 0 [N], got {force_scale!r}")
+        self.n, self.method, self.rule, self.full_wrench = n, method, rule, bool(full_wrench)
+        self.var = var = _residual_var(residual_std, n)
+        sigma = math.sqrt(var) if isinstance(var, float) else float(np.sqrt(np.max(var)))
+        self.weight: Array | None = None
+        if method == "map" and isinstance(var, np.ndarray) and sigma > 0 and var.min() < var.max():
+            self.weight = sigma / np.maximum(np.sqrt(var), _STD_FLOOR * sigma)  # whitened: all joints at sigma_ref
+        self.lam = sigma / force_scale if method == "map" else None
+        from scipy.linalg.lapack import dgesdd  # here: a residual-only run needs no SciPy
+
+        self._svd = dgesdd
+
+    def estimate(self, state: ModelState, r: Array, contacts: Sequence[ContactPoint]) -> ForceEstimate:
+        """The estimate for contacts already checked (``ContactPoint`` with an int link in
+        1..n and a finite (3,) float point) and a finite (n,) residual r [Nm]."""
+        full = self.full_wrench
+        blocks = [_jacobian_t(state, c.link, c.point, full) for c in contacts]
+        A = blocks[0] if len(blocks) == 1 else np.hstack(blocks)  # (n, m)
+        n, m = A.shape
+        if self.weight is not None:
+            A = A * self.weight[:, None]
+        # LAPACK's divide-and-conquer SVD called directly (numpy's wrapper costs twice the
+        # decomposition of so small a matrix); thin unless the null space is needed (m > n)
+        U, s, Vt, info = self._svd(A, compute_uv=1, full_matrices=int(m > n))
+        if info != 0:
+            U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
+        s_max = float(s[0]) if s.size else 0.0
+        rank = int(np.count_nonzero(s > self.rule.rank_tolerance * s_max)) if s_max > 0 else 0
+        lam = self.lam if self.lam is not None else self.rule.damping(float(s[rank - 1])) if rank else 0.0
+        s_kept = s[:rank]
+        inv = s_kept / (s_kept * s_kept + lam * lam)
+        w_r = r if self.weight is None else r * self.weight
+        x = Vt[:rank].T @ (inv * (U[:, :rank].T @ w_r))
+        condition = s_max / float(s[-1]) if rank == m and s[-1] > 0 else np.inf
+        per = x.reshape(-1, 6 if full else 3)
+        return ForceEstimate(per[:, :3], per[:, 3:] if full else None, rank, condition, lam,
+                             (U[:, :rank], inv, Vt, self.weight, self.var))
+
+
 def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[ContactPoint],
                     full_wrench: bool = False, residual_std: float | np.ndarray = 0.0,
                     damping: DampingRule | None = None, method: Literal["map", "damped"] = "damped",
@@ -288,43 +375,5 @@ def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[Contact
         raise InputError(f"state must be the tick's ModelState (RobotModel.update(q, dq)), got {type(state).__name__}")
     n = state.robot.n
     r = vector(residual, n, "residual")
-    if method not in METHODS:
-        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    rule = _DEFAULT_RULE if damping is None else damping
-    if not isinstance(rule, DampingRule):
-        raise InputError(f"damping must be a DampingRule or None, got {damping!r}")
-    if not (np.isfinite(force_scale) and force_scale > 0):
-        raise InputError(f"force_scale must be a finite number > 0 [N], got {force_scale!r}")
-    var = _residual_var(residual_std, n)
-    items = _check_contacts(state, contacts)
-    blocks = [_jacobian_t(state, c.link, c.point, full_wrench) for c in items]
-    A = blocks[0] if len(blocks) == 1 else np.hstack(blocks)  # (n, m)
-    m = A.shape[1]
-    weight = None
-    sigma = math.sqrt(var) if isinstance(var, float) else float(np.sqrt(np.max(var)))
-    if method == "map" and isinstance(var, np.ndarray) and sigma > 0 and var.min() < var.max():
-        weight = sigma / np.maximum(np.sqrt(var), _STD_FLOOR * sigma)  # whitened: all joints at sigma_ref
-        A = A * weight[:, None]
-    # thin SVD unless there are more unknowns than residuals (the null space is then needed)
-    U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
-    s_max = float(s[0]) if s.size else 0.0
-    rank = int(np.sum(s > rule.rank_tolerance * s_max)) if s_max > 0 else 0
-    damped = rule.damping(float(s[rank - 1])) if rank else 0.0
-    lam = sigma / force_scale if method == "map" else damped
-    s_kept = s[:rank]
-    inv = s_kept / (s_kept**2 + lam**2)
-    V_r, U_r = Vt[:rank].T, U[:, :rank]
-    gain = (V_r * inv) @ U_r.T  # (m, n)
-    if weight is not None:
-        gain = gain * weight[None, :]
-    x = gain @ r
-    condition = s_max / float(s[-1]) if rank == m and s[-1] > 0 else np.inf
-    cov = (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
-    block = 6 if full_wrench else 3
-    per = x.reshape(-1, block)
-    return ForceEstimate(
-        forces=per[:, :3].copy(),
-        moments=per[:, 3:].copy() if full_wrench else None,
-        rank=rank, condition=float(condition), damping=lam,
-        observable=V_r @ V_r.T, covariance=cov, unobservable_basis=Vt[rank:].T.copy(),
-        gain=gain)
+    estimator = ForceEstimator(n, residual_std, method, damping, force_scale, full_wrench)
+    return estimator.estimate(state, r, _check_contacts(state, contacts))

@@ -142,6 +142,7 @@ class RobotModel:
             log.warning("vfsensor: %s: %s", self.name, problem)
         self.data = self.pin.createData()
         self._kinematics_of: ModelState | None = None  # whose frames self.data holds now
+        self._zeros = np.zeros(self.n)  # a zero joint vector, for rnea at rest
 
     @staticmethod
     def _locks(full: pin.Model, root: ET.Element, lock: dict[str, float], path: Path) -> dict[str, float]:
@@ -283,7 +284,8 @@ class ModelState:
 
     Attributes:
         q, dq: (n,) joint positions [rad] and velocities [rad/s].
-        M: (n, n) inertia matrix [kg m^2].
+        M: (n, n) inertia matrix [kg m^2] (on first use).
+        momentum: (n,) generalized momentum p = M(q) dq [Nm s].
         coriolis_t_dq: (n,) C^T(q, dq) dq [Nm], the term of the momentum observer.
         gravity: (n,) g(q) [Nm].
         rotations, positions: (n+1, 3, 3), (n+1, 3) link frames in the base frame (base first).
@@ -296,13 +298,25 @@ class ModelState:
         self.robot, self.q, self.dq = robot, q, dq
         robot._kinematics_of = None  # the shared Pinocchio data is about to change
         self.coriolis_t_dq = pin.computeCoriolisMatrix(m, d, q, dq).T @ dq
-        M = np.array(pin.crba(m, d, q))  # upper triangle only
-        lower = _lower_indices(robot.n)
-        M[lower] = M.T[lower]
-        self.M = M
         self.gravity = np.array(pin.computeGeneralizedGravity(m, d, q))
+        # p = M dq without forming M: inverse dynamics at zero velocity with dq as the
+        # acceleration gives M dq + g
+        self.momentum = pin.rnea(m, d, q, robot._zeros, dq) - self.gravity
+        self._M: Array | None = None
         self._frames: dict[int, tuple[Array, Array]] = {}
         self._jacobians: dict[int, Array] = {}
+
+    @property
+    def M(self) -> Array:
+        """(n, n) inertia matrix [kg m^2] (computed on first use)."""
+        if self._M is None:
+            robot = self.robot
+            robot._kinematics_of = None
+            M = np.array(pin.crba(robot.pin, robot.data, self.q))  # upper triangle only
+            lower = _lower_indices(robot.n)
+            M[lower] = M.T[lower]
+            self._M = M
+        return self._M
 
     def _kinematics(self) -> None:
         """Make the shared Pinocchio data hold this state's frames and joint Jacobians."""
@@ -343,11 +357,6 @@ class ModelState:
     def jacobians(self) -> Array:
         """(n+1, 6, n) Jacobians of every link frame origin."""
         return np.array([self.jacobian(j) for j in range(self.robot.n + 1)])
-
-    @property
-    def momentum(self) -> Array:
-        """Generalized momentum p = M(q) dq [Nm s], (n,)."""
-        return self.M @ self.dq
 
     def to_local(self, link: int | str, point: Any) -> Array:
         """A base-frame point [m] expressed in the frame of ``link``."""

@@ -84,8 +84,7 @@ class MomentumObserver:
         self._t: float | None = None
         self._q: Array | None = None
         self._p: Array = np.zeros(self.robot.n)
-        self._half_beta: Array = np.zeros(self.robot.n)  # (C^T dq - g) / 2 of the last sample
-        self._applied: Array = np.zeros(self.robot.n)
+        self._held: Array = np.zeros(self.robot.n)  # tau + (C^T dq - g) / 2 of the last sample
         # the filter pole a = exp(-K_I dt) of the last dt, and (1 - a) / dt
         self._dt, self._a, self._b = np.nan, np.zeros(self.robot.n), np.zeros(self.robot.n)
 
@@ -103,20 +102,21 @@ class MomentumObserver:
         t = time_stamp(t, self._t)
         q = robot.check_q(q)
         tau = vector(tau, robot.n, "tau")
-        return self.step(t, q, tau, None if dq is None else robot.check_q(dq, "dq"))
+        return self.step(t, q, tau, None if dq is None else robot.check_q(dq, "dq")).copy()
 
     def step(self, t: float, q: Array, tau: Array, dq: Array | None) -> Array:
         """``update`` for inputs already checked (finite float arrays of shape (n,), t after
-        the last sample): the per-tick path of ``VirtualForceSensor``."""
+        the last sample): the per-tick path of ``VirtualForceSensor``. Returns the observer's
+        own residual array (replaced, never modified, by the next step)."""
         if dq is None:
             if self._q is None or self._t is None:
                 self._t, self._q = float(t), q
-                return self.residual.copy()
+                return self.residual
             dq = (q - self._q) / (t - self._t)
         state = ModelState(self.robot, q, dq)
         applied = tau if self.friction is None else tau - self.friction.torque(dq)
         half_beta = 0.5 * (state.coriolis_t_dq - state.gravity)
-        p = state.M @ dq
+        p = state.momentum
         if self.state is not None and self._t is not None:
             dt = t - self._t
             if dt != self._dt:  # the same rate every tick: one exp per rate change
@@ -125,11 +125,11 @@ class MomentumObserver:
             # Momentum balance over the step, whose mean rate is the held filter input: the
             # drive torque was held since the last sample, the model terms vary smoothly:
             # u = (p - p_prev) / dt - tau_prev - (beta + beta_prev) / 2, r = a r + (1 - a) u.
-            u_dt = p - self._p - dt * (self._applied + half_beta + self._half_beta)
+            u_dt = p - self._p - dt * (half_beta + self._held)
             self.residual = self._a * self.residual + self._b * u_dt
-        self._t, self._q, self._p, self._half_beta, self.state = float(t), q, p, half_beta, state
-        self._applied = applied
-        return self.residual.copy()
+        self._t, self._q, self._p, self.state = float(t), q, p, state
+        self._held = applied + half_beta  # the previous sample's terms of the next balance
+        return self.residual
 
     def run(self, t: Any, q: Any, tau: Any, dq: Any = None, progress: bool = False) -> Array:
         """The residual over a whole log: (N,) times, (N, n) arrays; returns (N, n) [Nm]."""

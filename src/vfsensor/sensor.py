@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from vfsensor._checks import scalar, vector
 from vfsensor.detection import NO_CONTACT, ContactDetector, Detection
 from vfsensor.errors import InputError, VfsensorWarning
-from vfsensor.estimation import ContactPoint, ForceEstimate, estimate_forces
+from vfsensor.estimation import ContactPoint, ForceEstimate, ForceEstimator
 from vfsensor.model import ModelState, RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 
@@ -173,12 +173,12 @@ class VirtualForceSensor:
 
             self.perception = DepthPerception(self.robot, camera, max_distance=max_distance)
         self._measure_std = residual_std is None
-        self.residual_std = DEFAULT_RESIDUAL_STD if residual_std is None else residual_std
         self.observable_level = scalar(observable_level, "observable_level", 0.0)
         self.full_wrench = bool(full_wrench)
         if method not in ("map", "damped"):
             raise InputError(f"method must be 'map' or 'damped', got {method!r}")
         self.method, self.force_scale = method, scalar(force_scale, "force_scale [N]", 0.0, strict=True)
+        self.residual_std = DEFAULT_RESIDUAL_STD if residual_std is None else residual_std
         if locate:  # the camera-free localizer, built now: no stall at the first contact
             from vfsensor.proprioception import ResidualLocalizer
 
@@ -192,9 +192,23 @@ class VirtualForceSensor:
                                        np.where(r.effort_limit > 0, LIMIT_FACTOR * r.effort_limit, huge),
                                        np.where(r.velocity_limit > 0, LIMIT_FACTOR * r.velocity_limit, huge)))
         self._reach_dt, self._reach = np.nan, self._bounds[2 * r.n:]  # how far q can move in a step
+        self._limits_key: tuple[bool, bool, float] | None = None
+        self._limits_now = self._bounds
         self.reset()
 
     # -- set-up ---------------------------------------------------------------------------
+    @property
+    def residual_std(self) -> float | Array:
+        """The residual noise level [Nm], scalar or (n,), that the force estimates assume."""
+        return self._residual_std
+
+    @residual_std.setter
+    def residual_std(self, value: Any) -> None:
+        self._estimator = ForceEstimator(self.robot.n, value, self.method, force_scale=self.force_scale,
+                                         full_wrench=self.full_wrench)
+        self._residual_std = value
+        self._point_var: Array | None = None  # force variance from the located points' spread
+
     def reset(self) -> None:
         """Start again (the tare bias and the attached points are kept)."""
         self.observer.reset()
@@ -202,7 +216,7 @@ class VirtualForceSensor:
         self._seen: list[_Point] = []  # located contacts, in link frames
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
-        self._point_var: Array | None = None  # force variance from the located points' spread
+        self._point_var = None
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
         if self.fallback is not None:
@@ -306,20 +320,32 @@ class VirtualForceSensor:
             return f"time stamp {t!r} is not a finite number"
         if self._t is not None and t_val <= self._t:
             return f"time stamp {t_val} does not follow {self._t}"
-        # one comparison for all: finite, and within the bounds (NaN compares False)
-        values = np.concatenate((q_arr, tau_arr) if dq_arr is None else (q_arr, tau_arr, dq_arr))
-        bounds = self._bounds[: len(values)]
-        if not (np.abs(values) <= bounds).all():
-            return self._why(q_arr, tau_arr, dq_arr)
-        if self._q is not None and self._t is not None and t_val - self._t <= self.max_gap:
-            dt = t_val - self._t
+        # one comparison for all: finite, within the bounds (NaN compares False), and q moved
+        # no farther than the drives can in this step
+        parts = [q_arr, tau_arr] if dq_arr is None else [q_arr, tau_arr, dq_arr]
+        stepping = self._q is not None and self._t is not None and t_val - self._t <= self.max_gap
+        if stepping:
+            dt = t_val - self._t  # type: ignore[operator]
             if dt != self._reach_dt:
                 self._reach_dt, self._reach = dt, self._bounds[2 * n:] * dt + 1e-3
-            step = np.abs(q_arr - self._q)
-            if not (step <= self._reach).all():
-                j = int(np.argmax(step - self._reach))
-                return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
+            parts.append(q_arr - self._q)  # type: ignore[operator]
+        values = np.concatenate(parts)
+        bounds = self._limits(dq_arr is not None, stepping)
+        if not (np.abs(values) <= bounds).all():
+            if not (np.abs(values[: -n]) <= bounds[: -n]).all() or not stepping:
+                return self._why(q_arr, tau_arr, dq_arr)
+            step, j = np.abs(values[-n:]), int(np.argmax(np.abs(values[-n:]) - self._reach))
+            return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
         return t_val, q_arr, tau_arr, dq_arr
+
+    def _limits(self, with_dq: bool, stepping: bool) -> Array:
+        """The bounds of ``_sample``'s one comparison (kept while the sample period holds)."""
+        key = (with_dq, stepping, self._reach_dt)
+        if self._limits_key != key:
+            n = self.robot.n
+            parts = [self._bounds[: 3 * n if with_dq else 2 * n]] + ([self._reach] if stepping else [])
+            self._limits_key, self._limits_now = key, np.concatenate(parts)
+        return self._limits_now
 
     def _why(self, q: Array, tau: Array, dq: Array | None) -> str:
         """Why a sample is out of bounds (the slow path of ``_sample``)."""
@@ -389,10 +415,7 @@ class VirtualForceSensor:
         for p in points:  # the points, in the base frame at this tick
             R, o = state.frame(p.link)
             world.append(R @ p.local + o)
-        forces = estimate_forces(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)],
-                                 full_wrench=self.full_wrench, residual_std=self.residual_std,
-                                 method=self.method,  # type: ignore[arg-type]
-                                 force_scale=self.force_scale)
+        forces = self._estimator.estimate(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)])
         std = forces.force_std()
         if any(p.source == "residual" and p.spread > 0 for p in points):
             std = np.sqrt(std**2 + self._point_variance(state, residual, points, world))
@@ -429,9 +452,7 @@ class VirtualForceSensor:
                     for sign in (1.0, -1.0):
                         moved = list(contacts)
                         moved[k] = ContactPoint(p.link, world[k] + sign * p.spread * axis)
-                        ends.append(estimate_forces(state, residual, moved, residual_std=self.residual_std,
-                                                    method=self.method,  # type: ignore[arg-type]
-                                                    force_scale=self.force_scale).forces[k])
+                        ends.append(self._estimator.estimate(state, residual, moved).forces[k])
                     var[k] += ((ends[0] - ends[1]) / 2) ** 2 / 5
             self._point_var = var
         return self._point_var
@@ -462,8 +483,10 @@ class VirtualForceSensor:
 def _array(value: Any, name: str, n: int) -> Array:
     """``value`` as an (n,) float array of the sensor's own (not yet checked for finiteness),
     or InputError."""
+    if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
+        return value.copy()  # kept between ticks: the caller may refill its own
     arr = vector(value, n, name, finite=False)
-    return arr.copy() if arr is value else arr  # kept between ticks: the caller may refill its own
+    return arr.copy() if arr is value else arr
 
 
 def _float(value: Any) -> float:
