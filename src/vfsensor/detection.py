@@ -111,6 +111,8 @@ class ContactDetector:
         self.isolation_floor = float(positive(isolation_floor, 1, "isolation_floor [Nm]")[0])
         self.bias = np.zeros(self.n)
         self.noise_std = np.zeros(self.n)
+        self._threshold2 = float(self.threshold[0]) ** 2  # squared norms: no square root per tick
+        self._collision2 = self.collision_threshold**2
         self.reset()
 
     def reset(self) -> None:
@@ -146,7 +148,7 @@ class ContactDetector:
 
     def _above(self, r: Array, scale: float) -> bool:
         if self.mode == "norm":
-            return math.sqrt(float(r @ r)) > scale * self.threshold[0]
+            return float(r @ r) > scale * scale * self._threshold2
         return bool(np.any(np.abs(r) > scale * self.threshold))
 
     def _isolate(self, r: Array) -> int | None:
@@ -181,14 +183,13 @@ class ContactDetector:
             self.highpass = a * self.highpass + (raw - self._r_prev) * b
         self._t, self._r_prev = float(t), raw
         hp = self.highpass
-        fast = math.sqrt(float(hp @ hp)) > self.collision_threshold
 
         if self._onset is None:  # no contact: look for one
             if self._above(rc, 1.0):
                 if self._pending is None:
                     self._pending = float(t)
                     self._collision = False
-                self._collision |= fast
+                self._collision |= float(hp @ hp) > self._collision2
                 if t - self._pending >= self.min_duration - 1e-12:
                     self._onset, self._link = self._pending, self._isolate(rc)
             else:
@@ -196,7 +197,7 @@ class ContactDetector:
                 self._collision = False
         else:  # in contact: look for its end
             if self._above(rc, self.release_ratio):
-                self._collision |= fast
+                self._collision |= float(hp @ hp) > self._collision2
                 link = self._isolate(rc)
                 if link is not None and (self._link is None or link > self._link):
                     self._link = link

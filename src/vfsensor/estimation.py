@@ -196,7 +196,7 @@ class ForceEstimate:
 
     def force_std(self) -> Array:
         """(k, 3) standard deviation [N] of each estimated force component."""
-        U_r, inv, Vt, weight, var = self._factors
+        _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
             V_r = Vt[: self.rank].T
             diagonal = (V_r * V_r) @ (inv * inv) * var

@@ -298,7 +298,7 @@ class ModelState:
         self.robot, self.q, self.dq = robot, q, dq
         robot._kinematics_of = None  # the shared Pinocchio data is about to change
         self.coriolis_t_dq = pin.computeCoriolisMatrix(m, d, q, dq).T @ dq
-        self.gravity = np.array(pin.computeGeneralizedGravity(m, d, q))
+        self.gravity = pin.computeGeneralizedGravity(m, d, q)  # Pinocchio returns copies
         # p = M dq without forming M: inverse dynamics at zero velocity with dq as the
         # acceleration gives M dq + g
         self.momentum = pin.rnea(m, d, q, robot._zeros, dq) - self.gravity

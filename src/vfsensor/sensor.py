@@ -45,7 +45,7 @@ LOCALIZER_STD = 0.02  # [Nm] the least residual noise the camera-free localizer 
 FAR_FROM_SURFACE = 0.03  # [m] a given contact point farther than this from its link's surface is suspect
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class EstimatedContact:
     """One contact as the sensor sees it.
 
@@ -84,7 +84,7 @@ class EstimatedContact:
         return self.observed_dims > 0
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Estimate:
     """The sensor's output at one tick.
 
@@ -191,8 +191,7 @@ class VirtualForceSensor:
         self._bounds = np.concatenate((np.full(r.n, huge),
                                        np.where(r.effort_limit > 0, LIMIT_FACTOR * r.effort_limit, huge),
                                        np.where(r.velocity_limit > 0, LIMIT_FACTOR * r.velocity_limit, huge)))
-        self._reach_dt, self._reach = np.nan, self._bounds[2 * r.n:]  # how far q can move in a step
-        self._limits_key: tuple[bool, bool, float] | None = None
+        self._limits_key: tuple[int, float] | None = None
         self._limits_now = self._bounds
         self.reset()
 
@@ -275,7 +274,9 @@ class VirtualForceSensor:
                 are non-finite or impossible are not raised: the tick is rejected and the
                 returned Estimate has ``valid=False`` and says why in ``fault``.
         """
-        depth, hands = self._check_frame(depth, hands)
+        frame = depth is not None or hands is not None
+        if frame:
+            depth, hands = self._check_frame(depth, hands)
         sample = self._sample(t, q, tau, dq)
         if isinstance(sample, str):
             t_val = _float(t)
@@ -301,50 +302,56 @@ class VirtualForceSensor:
         valid = fault is None
         if state is None:  # positions-only observer: no model update yet
             return Estimate(t, residual, detection, valid=valid, fault=fault)
-        self._look(state, depth, hands)
+        if frame:
+            self._look(state, depth, hands)
         points = self._points(state, residual, detection)
         if not points:
-            return Estimate(t, residual, detection, state=state, valid=valid, fault=fault)
+            return Estimate(t, residual, detection, [], None, state, valid, fault)
         contacts, forces = self._estimate(state, residual, detection, points)
         return Estimate(t, residual, detection, contacts, forces, state, valid, fault)
 
     def _sample(self, t: Any, q: Any, tau: Any, dq: Any) -> tuple[float, Array, Array, Array | None] | str:
-        """The sample as arrays, or the reason it is rejected (nothing is changed either way)."""
+        """The sample as arrays of the sensor's own, or the reason it is rejected (nothing is
+        changed either way)."""
         n = self.robot.n
-        q_arr, tau_arr = _array(q, "q", n), _array(tau, "tau", n)
-        dq_arr = None if dq is None else _array(dq, "dq", n)
-        t_val = t if type(t) is float else _float(t)
+        parts = [_array(q, "q", n), _array(tau, "tau", n)]
+        if dq is not None:
+            parts.append(_array(dq, "dq", n))
+        t_val = float(t) if isinstance(t, (float, int)) and not isinstance(t, bool) else _float(t)
         if t_val != t_val and not isinstance(t, (float, np.floating)):  # NaN from a non-number
             raise InputError(f"time stamp t [s] must be a number, got {t!r}")
         if not math.isfinite(t_val):
             return f"time stamp {t!r} is not a finite number"
         if self._t is not None and t_val <= self._t:
             return f"time stamp {t_val} does not follow {self._t}"
-        # one comparison for all: finite, within the bounds (NaN compares False), and q moved
-        # no farther than the drives can in this step
-        parts = [q_arr, tau_arr] if dq_arr is None else [q_arr, tau_arr, dq_arr]
+        # One copy (the caller may refill its arrays in place) and one comparison for all:
+        # finite, within the bounds (NaN compares False), q no farther than the drives reach.
         stepping = self._q is not None and self._t is not None and t_val - self._t <= self.max_gap
         if stepping:
-            dt = t_val - self._t  # type: ignore[operator]
-            if dt != self._reach_dt:
-                self._reach_dt, self._reach = dt, self._bounds[2 * n:] * dt + 1e-3
-            parts.append(q_arr - self._q)  # type: ignore[operator]
+            parts.append(parts[0] - self._q)  # type: ignore[operator]
         values = np.concatenate(parts)
-        bounds = self._limits(dq_arr is not None, stepping)
+        bounds = self._limits(len(parts), t_val - self._t if stepping else 0.0)  # type: ignore[operator]
+        q_arr, tau_arr = values[:n], values[n: 2 * n]
+        dq_arr = values[2 * n: 3 * n] if dq is not None else None
         if not (np.abs(values) <= bounds).all():
-            if not (np.abs(values[: -n]) <= bounds[: -n]).all() or not stepping:
-                return self._why(q_arr, tau_arr, dq_arr)
-            step, j = np.abs(values[-n:]), int(np.argmax(np.abs(values[-n:]) - self._reach))
-            return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
+            if stepping and (np.abs(values[:-n]) <= bounds[:-n]).all():
+                step, dt = np.abs(values[-n:]), t_val - self._t  # type: ignore[operator]
+                j = int(np.argmax(step - bounds[-n:]))
+                return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
+            return self._why(q_arr, tau_arr, dq_arr)
         return t_val, q_arr, tau_arr, dq_arr
 
-    def _limits(self, with_dq: bool, stepping: bool) -> Array:
-        """The bounds of ``_sample``'s one comparison (kept while the sample period holds)."""
-        key = (with_dq, stepping, self._reach_dt)
-        if self._limits_key != key:
-            n = self.robot.n
-            parts = [self._bounds[: 3 * n if with_dq else 2 * n]] + ([self._reach] if stepping else [])
-            self._limits_key, self._limits_now = key, np.concatenate(parts)
+    def _limits(self, parts: int, dt: float) -> Array:
+        """The bounds of ``_sample``'s comparison for ``parts`` (n,) blocks (q, tau[, dq][,
+        the step of q over ``dt`` [s], > 0]); kept while the sample period holds (to 0.1 %:
+        the reach is a sanity bound, and stamps jitter)."""
+        key = self._limits_key
+        if key is None or key[0] != parts or abs(dt - key[1]) > 1e-3 * dt:
+            n, has_dq = self.robot.n, parts == 4 or (parts == 3 and dt == 0.0)
+            blocks = [self._bounds[: 3 * n if has_dq else 2 * n]]
+            if dt > 0.0:
+                blocks.append(self._bounds[2 * n:] * dt + 1e-3)  # how far the drives move q in dt
+            self._limits_key, self._limits_now = (parts, dt), np.concatenate(blocks)
         return self._limits_now
 
     def _why(self, q: Array, tau: Array, dq: Array | None) -> str:
@@ -481,12 +488,11 @@ class VirtualForceSensor:
 
 
 def _array(value: Any, name: str, n: int) -> Array:
-    """``value`` as an (n,) float array of the sensor's own (not yet checked for finiteness),
-    or InputError."""
+    """``value`` as an (n,) float array (not yet checked for finiteness, maybe the caller's
+    own), or InputError."""
     if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
-        return value.copy()  # kept between ticks: the caller may refill its own
-    arr = vector(value, n, name, finite=False)
-    return arr.copy() if arr is value else arr
+        return value
+    return vector(value, n, name, finite=False)
 
 
 def _float(value: Any) -> float:
