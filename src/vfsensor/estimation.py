@@ -199,10 +199,10 @@ class ForceEstimate:
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
             V_r = Vt[: self.rank].T
-            diagonal = (V_r * V_r) @ (inv * inv) * var
+            diagonal = (V_r * V_r) @ (inv * inv * var)  # a sum of squares: >= 0
         else:
-            diagonal = self.covariance.diagonal()
-        return np.sqrt(np.maximum(diagonal, 0.0)).reshape(-1, self.block)[:, :3]
+            diagonal = np.maximum(self.covariance.diagonal(), 0.0)
+        return np.sqrt(diagonal).reshape(-1, self.block)[:, :3]
 
 
 def _stacked(estimate: ForceEstimate, true_stacked: Any) -> Array:
@@ -240,7 +240,7 @@ def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool) -
     """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``: J_v - S(p - o_i) J_w of
     eq. (3), with the skew matrix written out (np.cross costs more than all the rest)."""
     J = state.jacobian(link)
-    lx, ly, lz = point - state.frame(link)[1]
+    lx, ly, lz = (point - state.frame(link)[1]).tolist()
     skew = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
     linear = J[:3] - skew @ J[3:]
     return np.vstack([linear, J[3:]]).T if full_wrench else linear.T
@@ -334,7 +334,8 @@ class ForceEstimator:
         if info != 0:
             U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
         s_max = float(s[0]) if s.size else 0.0
-        rank = int(np.count_nonzero(s > self.rule.rank_tolerance * s_max)) if s_max > 0 else 0
+        tolerance = self.rule.rank_tolerance * s_max
+        rank = m if s[-1] > tolerance and s.size == m else int(np.count_nonzero(s > tolerance)) if s_max > 0 else 0
         lam = self.lam if self.lam is not None else self.rule.damping(float(s[rank - 1])) if rank else 0.0
         s_kept = s[:rank]
         inv = s_kept / (s_kept * s_kept + lam * lam)

@@ -424,16 +424,16 @@ class VirtualForceSensor:
             world.append(R @ p.local + o)
         forces = self._estimator.estimate(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)])
         std = forces.force_std()
-        if any(p.source == "residual" and p.spread > 0 for p in points):
+        if points[0].source == "residual" and any(p.spread > 0 for p in points):
             std = np.sqrt(std**2 + self._point_variance(state, residual, points, world))
         block = forces.block
         kind = detection.kind if detection.kind != "none" else "intentional"
         contacts = []
         for k, (p, w) in enumerate(zip(points, world)):
-            P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
             if len(points) == 1 and block == 3:  # the block is the whole projector: its rank
-                dims = forces.rank
+                P, dims = forces.observable, forces.rank
             else:
+                P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
                 dims = int(np.sum(np.linalg.eigvalsh(P) > self.observable_level))
             moment = None if forces.moments is None else forces.moments[k]
             contacts.append(EstimatedContact(p.link, w, forces.forces[k], std[k], kind, dims, p.source, P,
