@@ -123,3 +123,35 @@ def test_a_refused_frame_leaves_the_sensor_as_it_was() -> None:
     with pytest.raises(InputError):
         sensor.update(0.001, Q, np.zeros(7), np.zeros(7), hands=[[0.0, np.nan, 1.0]])
     sensor.update(0.001, Q, np.zeros(7), np.zeros(7))  # the same tick again is fine
+
+
+def test_cross_check_flags_a_tracked_hand_that_is_not_the_one_pushing() -> None:
+    """A push on link 7 (MuJoCo). A tracker that sees a hand at the pushed point agrees with
+    the residual; one that sees a hand resting on link 4 (the wrong hand) is reported with
+    the distance to where the residual puts the contact."""
+    robot = RobotModel("lwr4")
+    points, normals = surface_points(robot, Q, 7, 1, np.random.default_rng(1))
+    wrong, wrong_normals = surface_points(robot, Q, 4, 1, np.random.default_rng(4))
+    for hand_at, normal, near in ((points[0], normals[0], True), (wrong[0], wrong_normals[0], False)):
+        world = World(robot, agents=[PointForce(7, points[0], -15.0 * normals[0], start=0.2)])
+        world.reset(Q)
+        sensor = VirtualForceSensor(robot, gain=100.0, max_distance=0.05, cross_check=True)
+        palm = (hand_at + 0.01 * normal)[None]  # the arm holds still: the palm stays there
+        controller, est = JointTracker(hold(world.q)), None
+        for k in range(round(0.8 / world.dt)):
+            tau = controller(world)
+            world.tau = tau
+            q, dq, tau_m = world.measure()
+            est = sensor.update(world.t, q, tau_m, dq, hands=palm if k % 33 == 0 else None)
+            world.step(tau)
+        assert est is not None and est.contact and len(est.contacts) == 1
+        c = est.contacts[0]
+        assert c.source == "hands" and c.disagreement is not None
+        if near:
+            assert c.link == 7 and c.disagreement < 0.04  # the residual alone: a few cm on a still arm
+        else:
+            assert c.link == 4 and c.disagreement > 0.15
+            assert np.linalg.norm(hand_at - points[0]) > 0.15  # the truth: the two are that far apart
+    plain = VirtualForceSensor(robot)
+    plain.attach(7, points[0])
+    assert plain.update(0.0, Q, np.zeros(7), np.zeros(7)).contacts[0].disagreement is None

@@ -110,14 +110,15 @@ def _tick(sensor: VirtualForceSensor, sample: Sample) -> Estimate:
 
 
 def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool = False,
-            with_std: bool = False, located: bool = False) -> dict[str, Any]:
+            with_std: bool = False, located: bool = False, cross_checked: bool = False) -> dict[str, Any]:
     """Result columns of a run (one row per estimate).
 
     Columns: ``t`` [s], ``r1..rn`` [Nm], ``valid`` (0/1), ``contact`` (0/1), ``link``,
     ``kind``; per contact slot k = 1..slots: ``f{k}_x..z`` [N] (``m{k}_x..z`` [Nm] with
     ``full_wrench``, ``f{k}_x_std..`` [N] with ``with_std``; ``c{k}_link``, ``c{k}_x..z``
     [m], ``c{k}_spread`` [m] and ``c{k}_source`` when the points are ``located`` rather than
-    given), and ``rank`` of the stacked J^T. Empty cells (NaN / None) where a slot is unused.
+    given; ``c{k}_disagreement`` [m] when ``cross_checked``, see ``EstimatedContact``), and
+    ``rank`` of the stacked J^T. Empty cells (NaN / None) where a slot is unused.
     """
     N = len(estimates)
     cols: dict[str, Any] = {"t": np.array([e.t for e in estimates])}
@@ -138,6 +139,9 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
             cols |= {f"c{name}_{a}": points[:, j] for j, a in enumerate("xyz")}
             cols[f"c{name}_spread"] = np.array([c.spread if c is not None else np.nan for c in here])
             cols[f"c{name}_source"] = [c.source if c is not None else None for c in here]
+            if cross_checked:
+                cols[f"c{name}_disagreement"] = np.array(
+                    [np.nan if c is None or c.disagreement is None else c.disagreement for c in here])
         force = block(lambda c: c.force)
         cols |= {f"f{name}_{a}": force[:, j] for j, a in enumerate("xyz")}
         if full_wrench:

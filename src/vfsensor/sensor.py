@@ -65,6 +65,10 @@ class EstimatedContact:
         moment: (3,) estimated moment [Nm] about the point with ``full_wrench``, else None.
         spread: radius [m] of the set of points that explain the residual as well as
             ``point`` (0 when the point comes from a camera, a tracker or the user).
+        disagreement: with ``cross_check``, the distance [m] from a camera or tracker point
+            to the nearest point the residual alone gives (None otherwise): a large value
+            flags a wrong sighting (a hand near the robot but not the one touching it) or a
+            contact elsewhere.
     """
 
     link: int
@@ -77,6 +81,7 @@ class EstimatedContact:
     projector: Array = field(default_factory=lambda: np.eye(3))
     moment: Array | None = None
     spread: float = 0.0
+    disagreement: float | None = None
 
     @property
     def observable(self) -> bool:
@@ -147,13 +152,18 @@ class VirtualForceSensor:
             ``force_scale``: exact on noise-free data however near a singularity) or
             ``"damped"`` (the paper's damped least squares), see ``estimate_forces``.
         force_scale: the size [N] of the forces one expects (the prior of ``"map"``).
+        cross_check: while the camera or tracker gives the contact point, locate it from the
+            residual too and report how far apart the two are (``disagreement``); it also
+            keeps the camera-free fallback warm for an occlusion. It adds the localizer's
+            cost (under 1 ms) to those ticks.
     """
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera | None = None, gain: Any = 50.0,
                  detector: ContactDetector | None = None, friction: JointFriction | None = None,
                  residual_std: Any = None, max_distance: float = 0.07, observable_level: float = 0.5,
                  full_wrench: bool = False, max_gap: float = 0.1,
-                 method: str = "map", force_scale: float = 50.0, locate: bool = True) -> None:
+                 method: str = "map", force_scale: float = 50.0, locate: bool = True,
+                 cross_check: bool = False) -> None:
         self.robot = RobotModel.load(robot)
         self.observer = MomentumObserver(self.robot, gain, friction)
         self.detector = detector or ContactDetector(self.robot.n)
@@ -185,6 +195,7 @@ class VirtualForceSensor:
             self.fallback = ResidualLocalizer(self.robot, residual_std=self._localizer_std(),
                                               force_scale=self.force_scale)
         self.max_gap = scalar(max_gap, "max_gap [s]", 0.0, strict=True)
+        self.cross_check = bool(cross_check)
         self._given: list[tuple[int, Array, Array | None]] = []  # (link, point, q at which it is given)
         self._settle = 3.0 / float(np.min(self.observer.gain))  # [s] after a restart
         r, huge = self.robot, 1e30  # readings beyond these bounds (|q|, |tau|, |dq|) are no measurement
@@ -215,6 +226,7 @@ class VirtualForceSensor:
         self._seen: list[_Point] = []  # located contacts, in link frames
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
+        self._cross: list[Array] = []  # with cross_check: the residual's points for this tick [m]
         self._point_var = None
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
@@ -393,6 +405,7 @@ class VirtualForceSensor:
         if not detection.contact:
             if self._seen and self._seen[0].source == "residual":
                 self._seen = []  # a residual-located contact ends with the contact
+            self._cross = []
             if self._locating:
                 self._locating = False
                 if self.fallback is not None:
@@ -400,6 +413,9 @@ class VirtualForceSensor:
             return []
         if not self._seen or self._seen[0].source == "residual":
             self._from_residual(state, residual, detection)
+        elif self.cross_check and self.fallback is not None and detection.link is not None:
+            self._locating = True  # the residual's own answer, to compare (and warm for an occlusion)
+            self._cross = [c.point for c in self.fallback.update(state, residual, detection.link)]
         return self._seen
 
     def _local(self, link: int, point: Array, q0: Array | None, state: ModelState) -> Array:
@@ -436,8 +452,11 @@ class VirtualForceSensor:
                 P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
                 dims = int(np.sum(np.linalg.eigvalsh(P) > self.observable_level))
             moment = None if forces.moments is None else forces.moments[k]
+            apart = None
+            if self._cross and p.source in ("camera", "hands"):
+                apart = min(float(np.linalg.norm(w - c)) for c in self._cross)
             contacts.append(EstimatedContact(p.link, w, forces.forces[k], std[k], kind, dims, p.source, P,
-                                             moment, p.spread))
+                                             moment, p.spread, apart))
         return contacts, forces
 
     def _point_variance(self, state: ModelState, residual: Array, points: list[_Point],
