@@ -7,6 +7,7 @@ log of any length streams through in constant memory.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -37,8 +38,11 @@ def _samples(log: Log | Iterable[Log], use_dq: bool) -> Iterator[Sample]:
                    bool(fault is not None and fault[k]))
 
 
+Frame = tuple[float, "Array | None", "Array | None"]  # (t [s], depth (H, W) [m] or None, hands (k, 3) [m] or None)
+
+
 def run_log(sensor: VirtualForceSensor, log: Log | Iterable[Log], *, tare: tuple[float, float] | None = None,
-            use_dq: bool = True, progress: bool = False) -> Iterator[Estimate]:
+            use_dq: bool = True, progress: bool = False, frames: Iterable[Frame] | None = None) -> Iterator[Estimate]:
     """The sensor's Estimate at every sample of a log.
 
     Args:
@@ -50,6 +54,9 @@ def run_log(sensor: VirtualForceSensor, log: Log | Iterable[Log], *, tare: tuple
             its start.
         use_dq: use the logged velocities (False: derive them from q).
         progress: show a progress bar.
+        frames: camera frames and tracker readings (t, depth, hands) in time order, each
+            given to the first sample at or after its time stamp (the latest one when
+            several fall before a sample).
 
     Yields:
         One Estimate per sample; samples the reader flagged as faulty yield
@@ -81,10 +88,19 @@ def run_log(sensor: VirtualForceSensor, log: Log | Iterable[Log], *, tare: tuple
         _check_rest(rest_r, sensor, (start, end))
         sensor.tare(rest_r)
         sensor.reset()
-        for sample in buffered:
+        samples = itertools.chain(buffered, samples)
+    if frames is None:
+        for sample in samples:
             yield _tick(sensor, sample)
+        return
+    pending, frame = iter(frames), None
+    upcoming = next(pending, None)
     for sample in samples:
-        yield _tick(sensor, sample)
+        while upcoming is not None and upcoming[0] <= sample[0]:
+            frame, upcoming = upcoming, next(pending, None)
+        yield _tick(sensor, sample, frame)
+        if not sample[4]:  # a bad sample leaves the frame to the next good one
+            frame = None
 
 
 def _check_rest(residuals: Array, sensor: VirtualForceSensor, window: tuple[float, float]) -> None:
@@ -102,11 +118,13 @@ def _check_rest(residuals: Array, sensor: VirtualForceSensor, window: tuple[floa
                       "so the tared bias is off", VfsensorWarning, stacklevel=3)
 
 
-def _tick(sensor: VirtualForceSensor, sample: Sample) -> Estimate:
+def _tick(sensor: VirtualForceSensor, sample: Sample, frame: Frame | None = None) -> Estimate:
     t, q, tau, dq, bad = sample
     if bad:
         return Estimate(t, np.full(sensor.robot.n, np.nan), NO_CONTACT, valid=False, fault="bad sample in the log")
-    return sensor.update(t, q, tau, dq)
+    if frame is None:
+        return sensor.update(t, q, tau, dq)
+    return sensor.update(t, q, tau, dq, depth=frame[1], hands=frame[2])
 
 
 def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool = False,
@@ -168,7 +186,7 @@ class RunSummary:
 def run_file(sensor: VirtualForceSensor, log_path: str | Path, out: str | Path, *,
              tare: tuple[float, float] | None = None, use_dq: bool = True, residual_only: bool = False,
              progress: bool = True, tolerate_faults: bool = False, joint_states: str = "/joint_states",
-             chunk_size: int = 8192, **table: Any) -> RunSummary:
+             chunk_size: int = 8192, frames: Iterable[Frame] | None = None, **table: Any) -> RunSummary:
     """Run the sensor over a log file and write its results, streaming in chunks.
 
     Args:
@@ -178,13 +196,13 @@ def run_file(sensor: VirtualForceSensor, log_path: str | Path, out: str | Path, 
         out: the result: a ``.csv`` or ``.parquet`` table (``t, r1..rn`` only with
             ``residual_only``, else the columns of ``columns(**table)``), or any other path
             for a ROS 2 bag folder (MCAP) of the standard messages.
-        tare, use_dq: as in ``run_log``; tolerate_faults: skip and flag bad samples of the file.
+        tare, use_dq, frames: as in ``run_log``; tolerate_faults: skip and flag bad samples of the file.
         chunk_size: estimates held in memory before they are written.
     """
     robot = sensor.robot
     chunks = iter_log(log_path, robot, use_dq=use_dq, tolerate_faults=tolerate_faults, joint_states=joint_states,
                       extra=False)
-    estimates = run_log(sensor, chunks, tare=tare, use_dq=use_dq, progress=progress)
+    estimates = run_log(sensor, chunks, tare=tare, use_dq=use_dq, progress=progress, frames=frames)
     samples = events = rejected = 0
     was_contact = False
     writer: Any
