@@ -315,9 +315,7 @@ class ForceEstimator:
         if method == "map" and isinstance(var, np.ndarray) and sigma > 0 and var.min() < var.max():
             self.weight = sigma / np.maximum(np.sqrt(var), _STD_FLOOR * sigma)  # whitened: all joints at sigma_ref
         self.lam = sigma / force_scale if method == "map" else None
-        from scipy.linalg.lapack import dgesdd  # here: a residual-only run needs no SciPy
-
-        self._svd = dgesdd
+        self._svd: Any = None  # LAPACK's SVD, imported on first use: a residual-only run needs no SciPy
 
     def estimate(self, state: ModelState, r: Array, contacts: Sequence[ContactPoint]) -> ForceEstimate:
         """The estimate for contacts already checked (``ContactPoint`` with an int link in
@@ -330,6 +328,10 @@ class ForceEstimator:
             A = A * self.weight[:, None]
         # LAPACK's divide-and-conquer SVD called directly (numpy's wrapper costs twice the
         # decomposition of so small a matrix); thin unless the null space is needed (m > n)
+        if self._svd is None:
+            from scipy.linalg.lapack import dgesdd
+
+            self._svd = dgesdd
         U, s, Vt, info = self._svd(A, compute_uv=1, full_matrices=int(m > n))
         if info != 0:
             U, s, Vt = np.linalg.svd(A, full_matrices=m > n)

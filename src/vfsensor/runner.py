@@ -28,14 +28,13 @@ Array = NDArray[np.float64]
 Sample = tuple[float, Array, Array, "Array | None", bool]
 
 
-def _samples(log: Log | Iterable[Log], use_dq: bool) -> Iterator[Sample]:
+def _samples(chunk: Log, use_dq: bool) -> Iterator[Sample]:
     """(t, q, tau, dq, bad) per sample; ``bad`` marks samples the reader flagged as faulty."""
-    for chunk in [log] if isinstance(log, Log) else log:
-        fault = chunk.fault
-        dq = chunk.dq if use_dq else None
-        for k in range(len(chunk.t)):
-            yield (float(chunk.t[k]), chunk.q[k], chunk.tau[k], None if dq is None else dq[k],
-                   bool(fault is not None and fault[k]))
+    fault = chunk.fault
+    dq = chunk.dq if use_dq else None
+    for k in range(len(chunk.t)):
+        yield (float(chunk.t[k]), chunk.q[k], chunk.tau[k], None if dq is None else dq[k],
+               bool(fault is not None and fault[k]))
 
 
 Frame = tuple[float, "Array | None", "Array | None"]  # (t [s], depth (H, W) [m] or None, hands (k, 3) [m] or None)
@@ -62,17 +61,44 @@ def run_log(sensor: VirtualForceSensor, log: Log | Iterable[Log], *, tare: tuple
         One Estimate per sample; samples the reader flagged as faulty yield
         ``valid=False`` estimates without reaching the sensor.
     """
-    samples = bar(_samples(log, use_dq), "samples", progress)
     sensor.reset()
+    chunks: Iterator[Log] = iter([log] if isinstance(log, Log) else log)
     if tare is not None:
-        start, end = tare
-        if not (np.isfinite(start) and np.isfinite(end) and 0.0 <= start < end):
-            raise InputError(f"the tare window must be 0 <= start < end [s], got {tare}")
-        buffered: list[Sample] = []
-        rest: list[Array] = []
-        t0 = None
-        for sample in samples:
-            buffered.append(sample)
+        chunks = itertools.chain(_tare(sensor, chunks, tare, use_dq), chunks)
+    yield from bar(_run(sensor, chunks, use_dq, frames), "samples", progress)
+
+
+def _run(sensor: VirtualForceSensor, chunks: Iterator[Log], use_dq: bool,
+         frames: Iterable[Frame] | None) -> Iterator[Estimate]:
+    if frames is None:  # a chunk at a time, unless the reader flagged bad samples in it
+        for chunk in chunks:
+            if chunk.fault is not None and chunk.fault.any():
+                yield from (_tick(sensor, sample) for sample in _samples(chunk, use_dq))
+            else:
+                yield from sensor.update_many(chunk.t, chunk.q, chunk.tau, chunk.dq if use_dq else None)
+        return
+    pending, frame = iter(frames), None
+    upcoming = next(pending, None)
+    for chunk in chunks:
+        for sample in _samples(chunk, use_dq):
+            while upcoming is not None and upcoming[0] <= sample[0]:
+                frame, upcoming = upcoming, next(pending, None)
+            yield _tick(sensor, sample, frame)
+            if not sample[4]:  # a bad sample leaves the frame to the next good one
+                frame = None
+
+
+def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, float], use_dq: bool) -> list[Log]:
+    """Run the tare window, tare the sensor and reset it; the chunks read so far."""
+    start, end = tare
+    if not (np.isfinite(start) and np.isfinite(end) and 0.0 <= start < end):
+        raise InputError(f"the tare window must be 0 <= start < end [s], got {tare}")
+    buffered: list[Log] = []
+    rest: list[Array] = []
+    t0 = None
+    for chunk in chunks:
+        buffered.append(chunk)
+        for sample in _samples(chunk, use_dq):
             t0 = sample[0] if t0 is None else t0
             if sample[0] >= t0 + end:
                 break
@@ -80,27 +106,18 @@ def run_log(sensor: VirtualForceSensor, log: Log | Iterable[Log], *, tare: tuple
             if est.valid and sample[0] >= t0 + start:
                 rest.append(est.residual + sensor.detector.bias)
         else:
-            span = 0.0 if t0 is None else buffered[-1][0] - t0
-            raise InputError(f"the tare window ends at {end} s but the log lasts {span:.3f} s")
-        if len(rest) < 2:
-            raise InputError(f"the tare window {start}..{end} s holds {len(rest)} valid sample(s); need 2 or more")
-        rest_r = np.array(rest)
-        _check_rest(rest_r, sensor, (start, end))
-        sensor.tare(rest_r)
-        sensor.reset()
-        samples = itertools.chain(buffered, samples)
-    if frames is None:
-        for sample in samples:
-            yield _tick(sensor, sample)
-        return
-    pending, frame = iter(frames), None
-    upcoming = next(pending, None)
-    for sample in samples:
-        while upcoming is not None and upcoming[0] <= sample[0]:
-            frame, upcoming = upcoming, next(pending, None)
-        yield _tick(sensor, sample, frame)
-        if not sample[4]:  # a bad sample leaves the frame to the next good one
-            frame = None
+            continue
+        break
+    else:
+        span = 0.0 if t0 is None else float(buffered[-1].t[-1]) - t0
+        raise InputError(f"the tare window ends at {end} s but the log lasts {span:.3f} s")
+    if len(rest) < 2:
+        raise InputError(f"the tare window {start}..{end} s holds {len(rest)} valid sample(s); need 2 or more")
+    rest_r = np.array(rest)
+    _check_rest(rest_r, sensor, (start, end))
+    sensor.tare(rest_r)
+    sensor.reset()
+    return buffered
 
 
 def _check_rest(residuals: Array, sensor: VirtualForceSensor, window: tuple[float, float]) -> None:

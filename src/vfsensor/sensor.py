@@ -294,7 +294,61 @@ class VirtualForceSensor:
             t_val = _float(t)
             return Estimate(t_val if math.isfinite(t_val) else np.nan, self._last.copy(), NO_CONTACT,
                             valid=False, fault=sample)
-        t, q, tau, dq = sample
+        return self._tick(*sample, depth, hands)
+
+    def update_many(self, t: Any, q: Any, tau: Any, dq: Any = None) -> list[Estimate]:
+        """The ticks of a block of samples: what ``update`` gives for each in turn, with
+        the block's inputs checked at once (the fast path of offline runs).
+
+        Args:
+            t: (N,) [s]; q: (N, n) [rad]; tau: (N, n) [Nm]; dq: (N, n) [rad/s] or None.
+
+        Returns:
+            N estimates. A block holding a bad sample or a gap is run sample by sample, so
+            its faults are reported exactly as ``update`` reports them.
+        """
+        n = self.robot.n
+        try:
+            t_arr = np.asarray(t, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"time stamps t [s] must be numbers, got {type(t).__name__}") from exc
+        if t_arr.ndim != 1:
+            raise InputError(f"time stamps t [s] must be one-dimensional (N,), got shape {t_arr.shape}")
+        arrays = [_block(q, "q", len(t_arr), n), _block(tau, "tau", len(t_arr), n)]
+        if dq is not None:
+            arrays.append(_block(dq, "dq", len(t_arr), n))
+        if not self._clean(t_arr, arrays):
+            dq_rows = arrays[2] if dq is not None else [None] * len(t_arr)
+            return [self.update(tk, qk, tauk, dqk) for tk, qk, tauk, dqk in zip(t_arr, arrays[0], arrays[1], dq_rows)]
+        values = np.concatenate(arrays, axis=1)  # one copy of the caller's block
+        q_b, tau_b = values[:, :n], values[:, n: 2 * n]
+        dq_b = values[:, 2 * n:] if dq is not None else [None] * len(t_arr)
+        return [self._tick(tk, qk, tauk, dqk, None, None)
+                for tk, qk, tauk, dqk in zip(t_arr.tolist(), q_b, tau_b, dq_b)]
+
+    def _clean(self, t: Array, arrays: list[Array]) -> bool:
+        """Whether every sample of a block passes ``_sample``'s checks and no step is a gap."""
+        if not len(t) or not np.isfinite(t).all():
+            return False
+        steps = np.diff(t, prepend=t[0] if self._t is None else self._t)
+        if self._t is None:
+            steps = steps[1:]
+        if not ((steps > 0) & (steps <= self.max_gap)).all():
+            return False
+        n = self.robot.n
+        bounds = self._bounds[: len(arrays) * n]
+        if not (np.abs(np.concatenate(arrays, axis=1)) <= bounds).all():
+            return False
+        q = arrays[0]
+        moved = np.abs(np.diff(q, axis=0, prepend=q[:1] if self._q is None else self._q[None]))
+        if self._q is None:
+            moved = moved[1:]
+        reach = steps[:, None] * self._bounds[2 * n:] + 1e-3
+        return bool((moved <= reach).all())
+
+    def _tick(self, t: float, q: Array, tau: Array, dq: Array | None, depth: Any, hands: Any) -> Estimate:
+        """One tick of checked inputs (see ``update``)."""
+        frame = depth is not None or hands is not None
         fault = None
         if self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
@@ -512,6 +566,17 @@ def _array(value: Any, name: str, n: int) -> Array:
     if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
         return value
     return vector(value, n, name, finite=False)
+
+
+def _block(value: Any, name: str, rows: int, n: int) -> Array:
+    """``value`` as an (rows, n) float array (maybe the caller's own), or InputError."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if arr.shape != (rows, n):
+        raise InputError(f"{name} must have shape ({rows}, {n}) for {rows} time stamps, got {arr.shape}")
+    return arr
 
 
 def _float(value: Any) -> float:
