@@ -14,7 +14,6 @@ stays fast.
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -28,6 +27,8 @@ if TYPE_CHECKING:
     from vfsensor.perception.camera import DepthCamera
     from vfsensor.runner import run_log
     from vfsensor.sensor import Estimate, EstimatedContact, VirtualForceSensor
+
+__version__: str  # declared for type checkers; __getattr__ reads it
 
 _EXPORTS = {
     "AdmittanceController": "vfsensor.control",
@@ -78,13 +79,18 @@ __all__ = [
     "run_log",
 ]
 
-try:
-    __version__ = version("vfsensor")  # the single source is pyproject.toml
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0+unknown"
 
 
 def __getattr__(name: str) -> Any:
+    if name == "__version__":  # read on demand: importlib.metadata alone costs ~25 ms at start-up
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("vfsensor")  # the single source is pyproject.toml
+        except PackageNotFoundError:  # running from a source tree that was never installed
+            value = "0+unknown"
+        globals()[name] = value
+        return value
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value
@@ -93,4 +99,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+    return sorted({*globals(), *__all__, "__version__"})

@@ -4,7 +4,6 @@ example-robot-data (``pip install vfsensor[robots]``), loaded from their publish
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 from vfsensor.errors import ModelError
@@ -37,6 +36,8 @@ NAMED = {
 
 def example_robot_data() -> Path | None:
     """example-robot-data's ``robots`` folder, or None if the package is not installed."""
+    from importlib import metadata  # here: it costs ~25 ms, and the bundled robots do without it
+
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
