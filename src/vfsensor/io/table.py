@@ -96,8 +96,6 @@ class TableReader:
     """
 
     def __init__(self, path: str | Path) -> None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
         self.path = Path(path)
         self.format = table_format(self.path)
         if not self.path.is_file():
@@ -108,6 +106,9 @@ class TableReader:
         if self.format == "csv":
             self._read_csv_header()
         else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq  # not for CSV: with pyarrow.fs it costs ~10 ms at start-up
+
             try:
                 self._parquet = pq.ParquetFile(self.path, pre_buffer=False, buffer_size=1 << 20)
             except (pa.ArrowException, OSError) as exc:
@@ -362,8 +363,11 @@ def _arrow_column(name: str, value: Any, path: Path) -> pa.Array:
         raise InputError(f"{path}: column {name!r} must be one-dimensional, got shape {arr.shape}")
     if arr.dtype.kind == "b":
         arr = arr.astype(np.int8)  # 0/1: CSV would spell true/false, which a numeric table cannot read
-    if arr.dtype.kind in "fiu":
-        return pa.array(arr, from_pandas=True)
+    if arr.dtype.kind in "fiu":  # from its buffers: pa.array would import numpy.ma (~8 ms at start-up)
+        arr = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("="))
+        valid = ~np.isnan(arr) if arr.dtype.kind == "f" else None
+        bitmap = None if valid is None or valid.all() else pa.py_buffer(np.packbits(valid, bitorder="little"))
+        return pa.Array.from_buffers(pa.from_numpy_dtype(arr.dtype), len(arr), [bitmap, pa.py_buffer(arr)])
     if arr.dtype.kind in "US":
         return pa.array(arr.astype(str))
     items = list(arr)
