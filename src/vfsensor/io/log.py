@@ -381,7 +381,7 @@ class _Checks:
                 return
         dt = np.diff(np.concatenate([[] if self.t_last is None else [self.t_last], tg]))
         if self.period is None and dt.size:
-            self.period = float(np.median(dt))
+            self.period = float(_median(dt))
             if self.period > 1.0 / MIN_RATE:
                 self.warn("rate", f"the sample rate is {1 / self.period:.3g} Hz, under {MIN_RATE:g} Hz: the "
                                   "observer's discretisation error grows with the sample period")
@@ -413,12 +413,12 @@ class _Checks:
             return
         fd = np.diff(q, axis=0)[good] / dt[good, None]
         mid = 0.5 * (dq[1:] + dq[:-1])[good]
-        speed = np.median(np.abs(fd), axis=0)
+        speed = _median(np.abs(fd))
         moving = speed > 0.02  # [rad/s]: slower joints are all encoder noise
         if not moving.any():
             return
         self.dq_checked = True
-        mismatch = np.median(np.abs(mid - fd), axis=0)
+        mismatch = _median(np.abs(mid - fd))
         wrong = moving & (mismatch > 0.3 * speed + 0.01)
         if wrong.any():
             names = [self.layout.dq[j] for j in np.flatnonzero(wrong)] if self.layout.dq else []
@@ -431,6 +431,13 @@ class _Checks:
         if self.good < 2:
             raise LogFormatError(f"{self.path}: fewer than two usable samples"
                                  + (f"; the first fault: {self.first_fault}" if self.first_fault else ""))
+
+
+def _median(x: Array) -> Array:
+    """The median along axis 0 of finite values: np.median would import numpy.ma (~8 ms at
+    start-up) to look for masked arrays."""
+    s = np.sort(x, axis=0)
+    return 0.5 * (s[(len(s) - 1) // 2] + s[len(s) // 2])
 
 
 def check_time(t: Array, where: str, first_line: int | None = 2) -> None:
