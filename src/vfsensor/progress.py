@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Iterator
 from typing import TypeVar
-
-from tqdm import tqdm
 
 T = TypeVar("T")
 
 
 def bar(items: Iterable[T], label: str, show: bool = True) -> Iterator[T]:
-    """Iterate ``items`` with a progress bar named ``label`` when ``show`` is true."""
-    if not show:
+    """Iterate ``items`` with a progress bar named ``label`` when ``show`` is true and stderr
+    is a terminal (no bar in logs, pipes, CI)."""
+    if not show or not sys.stderr.isatty():  # tqdm's own test, without importing it (and multiprocessing)
         yield from items
         return
-    # disable=None: no bar when stderr is not a terminal (logs, pipes, CI)
-    yield from tqdm(items, desc=label, unit="tick", leave=False, mininterval=0.5, disable=None)
+    from tqdm import tqdm
+
+    yield from tqdm(items, desc=label, unit="tick", leave=False, mininterval=0.5)

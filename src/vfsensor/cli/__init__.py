@@ -53,9 +53,12 @@ def main(argv: list[str] | None = None) -> int:
 
     def show(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
         if issubclass(category, VfsensorWarning):  # one line, like the errors, above any progress bar
-            from tqdm import tqdm
-
-            tqdm.write(f"vfsensor {args.command}: warning: {message}", file=sys.stderr)
+            line = f"vfsensor {args.command}: warning: {message}"
+            tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
+            if tqdm is not None:
+                tqdm.tqdm.write(line, file=sys.stderr)
+            else:
+                print(line, file=sys.stderr)
         else:
             default_show(message, category, *rest, **kw)
 
@@ -79,9 +82,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _fail(command: str, message: str) -> int:
     """Print one error line (after clearing any progress bar left on the terminal)."""
-    from tqdm import tqdm
-
-    for bar in list(getattr(tqdm, "_instances", [])):
+    tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
+    for bar in list(getattr(tqdm.tqdm, "_instances", []) if tqdm is not None else []):
         bar.close()
     print(f"vfsensor {command}: error: {message}", file=sys.stderr)
     return 1
