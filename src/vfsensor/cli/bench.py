@@ -4,7 +4,6 @@ floors measured in the same run."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
@@ -23,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    import json
+
     from vfsensor.benchmark import format_figures, run_benchmark
 
     fig = run_benchmark(frames=args.frames, ticks=args.ticks, offline_minutes=args.offline_minutes, progress=True)

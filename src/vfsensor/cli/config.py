@@ -24,11 +24,6 @@ from typing import Any
 
 from vfsensor.errors import InputError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="print a complete, commented configuration file",
@@ -75,6 +70,11 @@ def commands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentPars
 
 def config_arguments(path: str, parser: argparse.ArgumentParser, command: str) -> list[str]:
     """The options a configuration file gives ``command``, as command-line tokens."""
+    if sys.version_info >= (3, 11):  # imported here: most runs have no configuration file
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
     file = Path(path)
     try:
         data = tomllib.loads(file.read_text(encoding="utf-8"))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
@@ -17,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    import json
+
     from vfsensor import report
     from vfsensor.experiments.control import double_contact, single_contact
     from vfsensor.io.bag import BagWriter

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
-
-from vfsensor.robots import BUNDLED, NAMED, example_robot_data
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    import logging
+
     from vfsensor.model import RobotModel
+    from vfsensor.robots import BUNDLED, NAMED, example_robot_data
     from vfsensor.sim.world import kinect_pose
 
     folder = example_robot_data()

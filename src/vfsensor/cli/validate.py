@@ -4,7 +4,6 @@ validation (Tables I-III, Fig. 3) in the MuJoCo world, beside the paper's number
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 NOISE = ("none", "realistic")  # vfsensor.experiments.runs.NOISE (the parser imports nothing heavy)
@@ -22,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    import json
+
     from vfsensor.experiments.detection import detection_trial
     from vfsensor.experiments.tables import format_tables, run_validation
     from vfsensor.experiments.tracking import dynamic_tracking

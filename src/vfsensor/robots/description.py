@@ -11,7 +11,6 @@ mesh path resolves from the URDF's folder.
 from __future__ import annotations
 
 import copy
-import hashlib
 import logging
 import os
 import xml.etree.ElementTree as ET
@@ -222,6 +221,8 @@ def mujoco_mesh(source: str, vertices: Array, faces: NDArray[np.intp]) -> str:
     else an STL of its (scaled) triangles, written once to the cache."""
     if Path(source).suffix.lower() in MUJOCO_MESHES:
         return source
+    import hashlib  # only the MuJoCo copy of a mesh needs it
+
     digest = hashlib.sha1(np.ascontiguousarray(vertices).tobytes() + np.ascontiguousarray(faces).tobytes())
     target = CACHE / "meshes" / f"{Path(source).stem}-{digest.hexdigest()[:16]}.stl"
     if not target.is_file():
