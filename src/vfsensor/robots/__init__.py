@@ -3,8 +3,8 @@ example-robot-data (``pip install vfsensor[robots]``), loaded from their publish
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from vfsensor.errors import ModelError
 
@@ -12,8 +12,7 @@ _HERE = Path(__file__).parent
 BUNDLED = {"lwr4": "KUKA LWR IV (7 joints)", "planar3r": "planar 3R arm of the paper's Fig. 3"}
 
 
-@dataclass(frozen=True)
-class NamedRobot:
+class NamedRobot(NamedTuple):  # not a dataclass: `vfsensor --help` would import dataclasses and inspect
     """An arm of example-robot-data.
 
     Attributes:
