@@ -139,14 +139,30 @@ def test_bad_tare(log: Path, tmp_path: Path, capsys, tare: str, message: str) ->
     assert not out.exists()
 
 
-def test_the_parser_and_help_import_nothing_heavy() -> None:
-    """``vfsensor --help`` and each command's parser load no numerical library."""
-    import subprocess
-    import sys
+NEVER = ("mujoco", "scipy", "matplotlib", "rosbags", "tqdm", "numpy.ma", "pyarrow.parquet", "importlib.metadata")
 
-    code = ("import sys; from vfsensor.cli import build_parser; build_parser(); "
-            "print(sorted(m for m in ('numpy', 'pinocchio', 'mujoco', 'scipy', 'matplotlib', 'pyarrow', 'rosbags') "
-            "if m in sys.modules))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+
+def loaded(argv: list[str], modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh ``vfsensor ARGV`` process has imported when it ends."""
+    code = ("import sys\nfrom vfsensor.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            f"print('LOADED', *[m for m in {modules!r} if m in sys.modules])")
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    return done.stdout.strip().splitlines()[-1].split()[1:]
+
+
+def test_help_imports_nothing_heavy() -> None:
+    """``vfsensor --help`` (every command's parser) loads no numerical library."""
+    assert loaded(["--help"], ("numpy", "pinocchio", "pyarrow", "dataclasses", *NEVER)) == []
+
+
+def test_residual_imports_only_what_it_uses(log: Path, tmp_path: Path) -> None:
+    """A CSV log to a CSV residual: no simulator, plotting, bag, Parquet or progress bar
+    (stderr is not a terminal) library, nor the package metadata."""
+    assert loaded(["residual", str(log), "--out", str(tmp_path / "r.csv")], ("numpy", *NEVER)) == ["numpy"]
+
+
+def test_version_is_read_on_demand() -> None:
+    import vfsensor
+
+    assert isinstance(vfsensor.__version__, str) and vfsensor.__version__
