@@ -14,21 +14,15 @@ from vfsensor.errors import VfsensorError, VfsensorWarning
 COMMANDS = ["simulate", "residual", "estimate", "validate", "localize", "demo", "bench", "robots", "plot", "config"]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every available subcommand."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every subcommand, or with the command ``only`` alone."""
     parser = argparse.ArgumentParser(prog="vfsensor", description=(
         "A virtual force sensor: contact detection, location and force from a robot's "
         "joint signals and an optional depth camera."),
         epilog="Every command also takes --config FILE.toml: options from a file (vfsensor config --print-defaults).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"vfsensor.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"vfsensor.cli.{name}":
-                continue  # command not built yet
-            raise
-        module.register(sub)
+    for name in COMMANDS if only is None else [only]:
+        importlib.import_module(f"vfsensor.cli.{name}").register(sub)
     return parser
 
 
@@ -36,10 +30,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (0 success, 1 bad input, 2 usage)."""
     from vfsensor.cli.config import commands, config_arguments, split_config
 
-    parser = build_parser()
     tokens = list(sys.argv[1:] if argv is None else argv)
+    command = None
     try:
         config, tokens = split_config(tokens)
+        # A command given first, without a configuration file, needs its own parser alone (the
+        # others cost start-up time); the top-level help, usage errors and --config need them all.
+        first = tokens[0] if tokens else None
+        parser = build_parser(first if config is None and first in COMMANDS and first != "config" else None)
         command = next((a for a in tokens if a in commands(parser)), None)
         if config is not None and command is not None:  # the file's options first: the command line wins
             i = tokens.index(command) + 1
