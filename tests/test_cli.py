@@ -166,3 +166,8 @@ def test_version_is_read_on_demand() -> None:
     import vfsensor
 
     assert isinstance(vfsensor.__version__, str) and vfsensor.__version__
+
+
+def test_config_without_a_file_name_is_one_line(tmp_path: Path, capsys) -> None:
+    assert main(["residual", str(tmp_path / "x.csv"), "--out", str(tmp_path / "o.csv"), "--config"]) == 1
+    assert "--config needs a file name" in capsys.readouterr().err
