@@ -4,7 +4,6 @@ example-robot-data (``pip install vfsensor[robots]``), loaded from their publish
 from __future__ import annotations
 
 from pathlib import Path
-from typing import NamedTuple
 
 from vfsensor.errors import ModelError
 
@@ -12,7 +11,7 @@ _HERE = Path(__file__).parent
 BUNDLED = {"lwr4": "KUKA LWR IV (7 joints)", "planar3r": "planar 3R arm of the paper's Fig. 3"}
 
 
-class NamedRobot(NamedTuple):  # not a dataclass: `vfsensor --help` would import dataclasses and inspect
+class NamedRobot:
     """An arm of example-robot-data.
 
     Attributes:
@@ -20,8 +19,8 @@ class NamedRobot(NamedTuple):  # not a dataclass: `vfsensor --help` would import
         description: what it is.
     """
 
-    path: str
-    description: str
+    def __init__(self, path: str, description: str) -> None:  # not a dataclass: `vfsensor --help` loads this
+        self.path, self.description = path, description
 
 
 NAMED = {

@@ -11,7 +11,6 @@ mesh path resolves from the URDF's folder.
 from __future__ import annotations
 
 import copy
-import logging
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping
@@ -24,7 +23,6 @@ from numpy.typing import NDArray
 from vfsensor.errors import ModelError
 
 Array = NDArray[np.float64]
-log = logging.getLogger("vfsensor")
 CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "vfsensor"
 MUJOCO_MESHES = (".stl", ".obj", ".msh")  # what MuJoCo loads itself; others are converted
 
