@@ -5,7 +5,8 @@ over a 10-sample LWR log (its whole run, so the time to its first sample and a l
 against the floor measured in the same rounds: ``python -c "import numpy, pinocchio"``, the
 two imports the residual needs whatever the code around them. The commands take turns in
 every round, so a busy machine slows them alike; prints the minimum and the median of each
-[s], and the residual's ratio to the floor and its overhead over it [ms].
+[s], wall clock and CPU time (user + system: what a busy machine inflates less), and the
+residual's ratio to the floor and its overhead over it [ms].
 
 The processes run the vfsensor of this source tree with their bytecode cached in a temporary
 folder (as an installed package has it), even if PYTHONDONTWRITEBYTECODE is set.
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -43,11 +45,14 @@ def tiny_log(path: Path, samples: int = 10) -> None:
         out.write(cols)
 
 
-def wall(argv: list[str], env: dict[str, str]) -> float:
-    """Seconds from start to exit of one process (which must succeed)."""
+def timed(argv: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(wall clock, CPU time) [s] of one process (which must succeed)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
 
 def main() -> None:
@@ -67,20 +72,25 @@ def main() -> None:
             "residual": [sys.executable, "-m", "vfsensor", "residual", str(log), "--out", str(out)],
         }
         for argv in commands.values():  # the bytecode is written here, not timed
-            wall(argv, env)
-        times: dict[str, list[float]] = {name: [] for name in commands}
+            timed(argv, env)
+        times: dict[str, list[tuple[float, float]]] = {name: [] for name in commands}
         for _ in range(args.repeat):
             for name, argv in commands.items():
-                times[name].append(wall(argv, env))
+                times[name].append(timed(argv, env))
     fig: dict[str, float] = {}
-    for name, seconds in times.items():
-        fig[f"{name}_min_s"], fig[f"{name}_median_s"] = float(np.min(seconds)), float(np.median(seconds))
-        print(f"{name:9s} min {fig[f'{name}_min_s']:.3f} s  median {fig[f'{name}_median_s']:.3f} s")
-    for stat in ("min", "median"):
-        floor, residual = fig[f"floor_{stat}_s"], fig[f"residual_{stat}_s"]
-        fig[f"residual_ratio_{stat}"] = residual / floor
-        fig[f"residual_overhead_{stat}_ms"] = 1e3 * (residual - floor)
-        print(f"residual / floor ({stat}): {residual / floor:.2f}, overhead {1e3 * (residual - floor):.0f} ms")
+    for name, pairs in times.items():
+        for k, clock in enumerate(("wall", "cpu")):
+            seconds = [pair[k] for pair in pairs]
+            fig[f"{name}_{clock}_min_s"], fig[f"{name}_{clock}_median_s"] = min(seconds), float(np.median(seconds))
+        print(f"{name:9s} wall min {fig[f'{name}_wall_min_s']:.3f} s, median {fig[f'{name}_wall_median_s']:.3f} s; "
+              f"CPU min {fig[f'{name}_cpu_min_s']:.3f} s, median {fig[f'{name}_cpu_median_s']:.3f} s")
+    for clock in ("wall", "cpu"):
+        for stat in ("min", "median"):
+            floor, residual = fig[f"floor_{clock}_{stat}_s"], fig[f"residual_{clock}_{stat}_s"]
+            fig[f"residual_ratio_{clock}_{stat}"] = residual / floor
+            fig[f"residual_overhead_{clock}_{stat}_ms"] = 1e3 * (residual - floor)
+            print(f"residual / floor ({clock}, {stat}): {fig[f'residual_ratio_{clock}_{stat}']:.2f}, "
+                  f"overhead {fig[f'residual_overhead_{clock}_{stat}_ms']:.0f} ms")
     if args.json:
         Path(args.json).write_text(json.dumps(fig, indent=2) + "\n")
 
