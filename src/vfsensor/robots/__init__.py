@@ -3,8 +3,6 @@ example-robot-data (``pip install vfsensor[robots]``), loaded from their publish
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 from vfsensor.errors import ModelError
@@ -13,7 +11,6 @@ _HERE = Path(__file__).parent
 BUNDLED = {"lwr4": "KUKA LWR IV (7 joints)", "planar3r": "planar 3R arm of the paper's Fig. 3"}
 
 
-@dataclass(frozen=True)
 class NamedRobot:
     """An arm of example-robot-data.
 
@@ -22,8 +19,8 @@ class NamedRobot:
         description: what it is.
     """
 
-    path: str
-    description: str
+    def __init__(self, path: str, description: str) -> None:  # not a dataclass: `vfsensor --help` loads this
+        self.path, self.description = path, description
 
 
 NAMED = {
@@ -37,6 +34,8 @@ NAMED = {
 
 def example_robot_data() -> Path | None:
     """example-robot-data's ``robots`` folder, or None if the package is not installed."""
+    from importlib import metadata  # here: it costs ~25 ms, and the bundled robots do without it
+
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
