@@ -155,3 +155,54 @@ def test_cross_check_flags_a_tracked_hand_that_is_not_the_one_pushing() -> None:
     plain = VirtualForceSensor(robot)
     plain.attach(7, points[0])
     assert plain.update(0.0, Q, np.zeros(7), np.zeros(7)).contacts[0].disagreement is None
+
+
+def _pushed_motion(robot: RobotModel, ticks: int, link: int, local: np.ndarray, force: float):
+    """The benchmark's moving arm (inverse dynamics) with a force pushing on ``link`` at a
+    point fixed to it from 0.1 s on: M ddq + ... = tau + J^T F, so tau = tau_free - J^T F."""
+    from vfsensor.benchmark import motion
+
+    t, q, dq, tau = motion(robot, ticks)
+    tau = tau.copy()
+    forces = np.zeros((ticks, 3))
+    for k in np.flatnonzero(t >= 0.1):
+        s = robot.update(q[k], dq[k])
+        forces[k] = force * s.frame(link)[0] @ np.array([0.0, 0.0, -1.0])
+        tau[k] -= s.contact_jacobian(link, s.to_world(link, local)).T @ forces[k]
+    return t, q, dq, tau, forces
+
+
+def test_a_block_gives_what_the_ticks_give_one_by_one() -> None:
+    robot = RobotModel("lwr4")
+    local = np.array([0.0, 0.0, 0.05])
+    t, q, dq, tau, forces = _pushed_motion(robot, 600, 6, local, 20.0)
+    tau[400, 2] = np.nan  # a bad sample: its block goes tick by tick
+    sensors = []
+    for _ in range(2):
+        s = VirtualForceSensor(robot, gain=100.0)
+        s.attach(6, robot.update(q[0], dq[0]).to_world(6, local))
+        sensors.append(s)
+    one = [sensors[0].update(t[k], q[k], tau[k], dq[k]) for k in range(len(t))]
+    many = sensors[1].update_many(t[:300], q[:300], tau[:300], dq[:300]) + \
+        sensors[1].update_many(t[300:], q[300:], tau[300:], dq[300:])
+    assert len(many) == len(one)
+    for a, b in zip(one, many):
+        assert (a.valid, a.fault, a.contact, a.detection) == (b.valid, b.fault, b.contact, b.detection)
+        np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-12)
+        assert len(a.contacts) == len(b.contacts)
+        for ca, cb in zip(a.contacts, b.contacts):
+            np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-10)
+    assert not many[400].valid and "tau has non-finite" in str(many[400].fault)
+    late = [e for e in many[450:] if e.contact]
+    assert late and all(np.linalg.norm(e.contacts[0].force - forces[450 + i]) < 1.0 for i, e in enumerate(many[450:]))
+
+
+def test_a_bad_block_is_refused_whole() -> None:
+    sensor = VirtualForceSensor("lwr4")
+    with pytest.raises(InputError, match=r"q must have shape \(3, 7\)"):
+        sensor.update_many([0.0, 0.001, 0.002], np.zeros((3, 6)), np.zeros((3, 7)))
+    with pytest.raises(InputError, match="one-dimensional"):
+        sensor.update_many([[0.0, 0.001]], np.zeros((2, 7)), np.zeros((2, 7)))
+    with pytest.raises(InputError, match="must be numbers"):
+        sensor.update_many(["a", "b"], np.zeros((2, 7)), np.zeros((2, 7)))
+    assert sensor.update(0.0, Q, np.zeros(7), np.zeros(7)).valid  # nothing changed
