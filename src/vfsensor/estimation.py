@@ -143,7 +143,10 @@ class ForceEstimate:
     @cached_property
     def observable(self) -> Array:
         """(m, m) projector onto the observable subspace (see the class doc)."""
-        V_r = self._factors[2][: self.rank].T
+        Vt = self._factors[2]
+        if self.rank == Vt.shape[0]:  # everything is observed
+            return np.eye(self.rank)
+        V_r = Vt[: self.rank].T
         return V_r @ V_r.T
 
     @cached_property

@@ -330,8 +330,8 @@ class ModelState:
         out = self._frames.get(link)
         if out is None:
             self._kinematics()
-            placement = self.robot.data.oMi[link]
-            out = self._frames[link] = (np.array(placement.rotation), np.array(placement.translation))
+            H = self.robot.data.oMi[link].homogeneous  # a copy: one conversion for both parts
+            out = self._frames[link] = (H[:3, :3], H[:3, 3])
         return out
 
     def jacobian(self, link: int) -> Array:
