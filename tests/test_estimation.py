@@ -271,3 +271,32 @@ def test_bad_method_and_force_scale_raise(lwr4: RobotModel) -> None:
         estimate_forces(state, np.zeros(7), [ok], method="bayes")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="force_scale"):
         estimate_forces(state, np.zeros(7), [ok], force_scale=0.0)
+
+
+@pytest.mark.parametrize(("method", "std", "full", "two"), [
+    ("map", 0.05, False, False), ("damped", 0.0, False, False),
+    ("map", [0.2, 0.1, 0.1, 0.05, 0.02, 0.01, 0.01], False, True), ("damped", 0.05, True, False),
+    ("map", 0.05, True, True)])
+def test_a_batch_estimates_as_one_at_a_time(method: str, std, full: bool, two: bool) -> None:
+    """Random configurations and points on every link (rank-deficient ones included):
+    estimate_many gives what estimate gives for each."""
+    from vfsensor.estimation import ForceEstimator
+
+    robot, rng = RobotModel("lwr4"), np.random.default_rng(7)
+    estimator = ForceEstimator(robot.n, std, method, full_wrench=full)  # type: ignore[arg-type]
+    cases = []
+    for k in range(40):
+        state, c = random_contact(robot, rng, link=1 + k % robot.n)
+        contacts = [c] + ([random_contact(robot, rng, link=robot.n)[1]] if two else [])
+        cases.append((state, rng.normal(0, 3, robot.n), contacts))
+    A = np.array([stacked_jacobian_t(s, cs, full) for s, _, cs in cases])
+    batch = estimator.estimate_many(A, np.array([r for _, r, _ in cases]))
+    for (state, r, contacts), b in zip(cases, batch):
+        a = estimator.estimate(state, r, contacts)
+        assert (a.rank, a.block) == (b.rank, b.block) and a.damping == pytest.approx(b.damping, abs=1e-12)
+        assert a.condition == pytest.approx(b.condition, rel=1e-9)
+        scale = 1 + np.abs(a.stacked).max()
+        np.testing.assert_allclose(b.stacked, a.stacked, atol=1e-9 * scale)
+        np.testing.assert_allclose(b.force_std(), a.force_std(), atol=1e-9)
+        np.testing.assert_allclose(b.observable, a.observable, atol=1e-9)
+        np.testing.assert_allclose(b.covariance, a.covariance, atol=1e-9)

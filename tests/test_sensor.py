@@ -192,6 +192,10 @@ def test_a_block_gives_what_the_ticks_give_one_by_one() -> None:
         assert len(a.contacts) == len(b.contacts)
         for ca, cb in zip(a.contacts, b.contacts):
             np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(ca.point, cb.point, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(ca.force_std, cb.force_std, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(ca.projector, cb.projector, rtol=0, atol=1e-10)
+            assert (ca.link, ca.kind, ca.observed_dims, ca.source) == (cb.link, cb.kind, cb.observed_dims, cb.source)
     assert not many[400].valid and "tau has non-finite" in str(many[400].fault)
     late = [e for e in many[450:] if e.contact]
     assert late and all(np.linalg.norm(e.contacts[0].force - forces[450 + i]) < 1.0 for i, e in enumerate(many[450:]))

@@ -108,6 +108,13 @@ class DampingRule:
             return 0.0
         return float(np.sqrt(1.0 - (s_min / self.threshold) ** 2) * self.max_damping)
 
+    def dampings(self, s_min: Array) -> Array:
+        """``damping`` of each of many smallest singular values (N,)."""
+        if self.threshold <= 0:
+            return np.zeros_like(s_min)
+        ratio = np.minimum(s_min / self.threshold, 1.0)
+        return np.sqrt(1.0 - ratio**2) * self.max_damping
+
 
 @dataclass(frozen=True)
 class ForceEstimate:
@@ -240,8 +247,8 @@ def stacked_jacobian_t(state: ModelState, contacts: Sequence[ContactPoint],
 
 
 def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool) -> Array:
-    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``: J_v - S(p - o_i) J_w of
-    eq. (3), with the skew matrix written out (np.cross costs more than all the rest)."""
+    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3): ``lever_jacobian``
+    with the skew matrix of the lever (for one point, cheaper than broadcasting)."""
     J = state.jacobian(link)
     lx, ly, lz = (point - state.frame(link)[1]).tolist()
     skew = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
@@ -350,6 +357,34 @@ class ForceEstimator:
         per = x.reshape(-1, 6 if full else 3)
         return ForceEstimate(per[:, :3], per[:, 3:] if full else None, rank, condition, lam,
                              (U[:, :rank], inv, Vt, self.weight, self.var))
+
+    def estimate_many(self, A: Array, r: Array) -> list[ForceEstimate]:
+        """``estimate`` for N configurations at once (the offline fast path), from their
+        stacked J^T (N, n, m) and residuals r (N, n) [Nm]: one batched SVD, the rank and the
+        regularization per configuration (equal to N calls of ``estimate`` to rounding)."""
+        N, n, m = A.shape
+        if self.weight is not None:
+            A = A * self.weight[:, None]
+        U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
+        s_max = s[:, 0]
+        keep = s > (self.rule.rank_tolerance * s_max)[:, None]
+        rank = keep.sum(axis=1)
+        if self.lam is not None:
+            lam = np.full(N, self.lam)
+        else:
+            s_min = np.take_along_axis(s, np.maximum(rank - 1, 0)[:, None], axis=1)[:, 0]
+            lam = np.where(rank > 0, self.rule.dampings(s_min), 0.0)
+        inv = np.divide(s, s * s + (lam * lam)[:, None], out=np.zeros_like(s), where=keep)
+        w_r = r if self.weight is None else r * self.weight
+        x = np.einsum("kj,kjm->km", inv * np.einsum("knj,kn->kj", U, w_r), Vt[:, : s.shape[1]])
+        full_rank = (rank == m) & (s[:, -1] > 0)
+        condition = np.divide(s_max, s[:, -1], out=np.full(N, np.inf), where=full_rank)
+        per = x.reshape(N, -1, 6 if self.full_wrench else 3)
+        forces, moments = per[:, :, :3], per[:, :, 3:] if self.full_wrench else None
+        return [ForceEstimate(forces[k], None if moments is None else moments[k], int(rank[k]),
+                              float(condition[k]), float(lam[k]),
+                              (U[k, :, : rank[k]], inv[k, : rank[k]], Vt[k], self.weight, self.var))
+                for k in range(N)]
 
 
 def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[ContactPoint],

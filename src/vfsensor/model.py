@@ -379,17 +379,22 @@ class ModelState:
         return linear if part == "linear" else np.vstack([linear, self.jacobian(i)[3:]])
 
     def point_jacobians(self, link: int, points: Array) -> Array:
-        """J_L,c of eq. (3) for many base-frame points (m, 3) [m] on one link: (m, 3, n):
-        J_v - S(p_c - o_i) J_w, the cross product written out (np.cross costs more)."""
-        J = self.jacobian(link)
-        lever = points - self.frame(link)[1]
-        lx, ly, lz = lever[:, 0, None], lever[:, 1, None], lever[:, 2, None]
-        wx, wy, wz = J[3], J[4], J[5]
-        out = np.empty((len(points), 3, J.shape[1]))
-        out[:, 0] = J[0] - (ly * wz - lz * wy)
-        out[:, 1] = J[1] - (lz * wx - lx * wz)
-        out[:, 2] = J[2] - (lx * wy - ly * wx)
-        return out
+        """J_L,c of eq. (3) for many base-frame points (m, 3) [m] on one link: (m, 3, n)."""
+        return lever_jacobian(self.jacobian(link), points - self.frame(link)[1])
+
+
+def lever_jacobian(J: Array, lever: Array) -> Array:
+    """Eq. (3): the linear Jacobian J_v - S(l) J_w (..., 3, n) of points at levers l (..., 3)
+    [m] from the origin of a frame with geometric Jacobian J (..., 6, n), broadcast over the
+    leading axes (one frame and many points, or one point per configuration); the cross
+    product written out (np.cross costs more than all the rest)."""
+    lx, ly, lz = lever[..., 0, None], lever[..., 1, None], lever[..., 2, None]
+    wx, wy, wz = J[..., 3, :], J[..., 4, :], J[..., 5, :]
+    out = np.empty((*np.broadcast_shapes(lever.shape[:-1], J.shape[:-2]), 3, J.shape[-1]))
+    out[..., 0, :] = J[..., 0, :] - (ly * wz - lz * wy)
+    out[..., 1, :] = J[..., 1, :] - (lz * wx - lx * wz)
+    out[..., 2, :] = J[..., 2, :] - (lx * wy - ly * wx)
+    return out
 
 
 _LOWER: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}

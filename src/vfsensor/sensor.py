@@ -323,8 +323,12 @@ class VirtualForceSensor:
         values = np.concatenate(arrays, axis=1)  # one copy of the caller's block
         q_b, tau_b = values[:, :n], values[:, n: 2 * n]
         dq_b = values[:, 2 * n:] if dq is not None else [None] * len(t_arr)
-        return [self._tick(tk, qk, tauk, dqk, None, None)
-                for tk, qk, tauk, dqk in zip(t_arr.tolist(), q_b, tau_b, dq_b)]
+        given = bool(self._given)  # the forces at given points: for the whole block at once
+        out = [self._tick(tk, qk, tauk, dqk, None, None, given)
+               for tk, qk, tauk, dqk in zip(t_arr.tolist(), q_b, tau_b, dq_b)]
+        if given:
+            self._estimate_given([e for e in out if e.state is not None])
+        return out
 
     def _clean(self, t: Array, arrays: list[Array]) -> bool:
         """Whether every sample of a block passes ``_sample``'s checks and no step is a gap."""
@@ -346,8 +350,10 @@ class VirtualForceSensor:
         reach = steps[:, None] * self._bounds[2 * n:] + 1e-3
         return bool((moved <= reach).all())
 
-    def _tick(self, t: float, q: Array, tau: Array, dq: Array | None, depth: Any, hands: Any) -> Estimate:
-        """One tick of checked inputs (see ``update``)."""
+    def _tick(self, t: float, q: Array, tau: Array, dq: Array | None, depth: Any, hands: Any,
+              defer: bool = False) -> Estimate:
+        """One tick of checked inputs (see ``update``); ``defer`` leaves the forces at the
+        given points to ``_estimate_given``."""
         frame = depth is not None or hands is not None
         fault = None
         if self._t is not None and t - self._t > self.max_gap:
@@ -371,10 +377,33 @@ class VirtualForceSensor:
         if frame:
             self._look(state, depth, hands)
         points = self._points(state, residual, detection)
-        if not points:
+        if not points or defer:
             return Estimate(t, residual, detection, [], None, state, valid, fault)
         contacts, forces = self._estimate(state, residual, detection, points)
         return Estimate(t, residual, detection, contacts, forces, state, valid, fault)
+
+    def _estimate_given(self, estimates: list[Estimate]) -> None:
+        """The forces at the given points for many ticks at once (``update_many``): their
+        Jacobians gathered per tick, the estimates in one batch."""
+        if not estimates:
+            return
+        from vfsensor.model import lever_jacobian
+
+        points = self._attached or []  # resolved by the ticks
+        states = [e.state for e in estimates if e.state is not None]
+        blocks, world = [], []
+        for p in points:
+            frames = [s.frame(p.link) for s in states]
+            J = np.array([s.jacobian(p.link) for s in states])  # (N, 6, n)
+            lever = np.array([R for R, _ in frames]) @ p.local  # (N, 3) [m]
+            world.append(lever + np.array([o for _, o in frames]))
+            linear = lever_jacobian(J, lever)
+            blocks.append(np.concatenate([linear, J[:, 3:]], axis=1) if self.full_wrench else linear)
+        A = np.concatenate(blocks, axis=1).transpose(0, 2, 1)  # (N, n, m)
+        forces = self._estimator.estimate_many(A, np.array([e.residual for e in estimates]))
+        for k, (e, f) in enumerate(zip(estimates, forces)):
+            e.contacts = self._contacts(e.detection, points, [w[k] for w in world], f, f.force_std())
+            e.forces = f
 
     def _sample(self, t: Any, q: Any, tau: Any, dq: Any) -> tuple[float, Array, Array, Array | None] | str:
         """The sample as arrays of the sensor's own, or the reason it is rejected (nothing is
@@ -496,6 +525,11 @@ class VirtualForceSensor:
         std = forces.force_std()
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
             std = np.sqrt(std**2 + self._point_variance(state, residual, points, world))
+        return self._contacts(detection, points, world, forces, std), forces
+
+    def _contacts(self, detection: Detection, points: list[_Point], world: list[Array], forces: ForceEstimate,
+                  std: Array) -> list[EstimatedContact]:
+        """The tick's contacts from its points (base frame) and their force estimate."""
         block = forces.block
         kind = detection.kind if detection.kind != "none" else "intentional"
         contacts = []
@@ -511,7 +545,7 @@ class VirtualForceSensor:
                 apart = min(float(np.linalg.norm(w - c)) for c in self._cross)
             contacts.append(EstimatedContact(p.link, w, forces.forces[k], std[k], kind, dims, p.source, P,
                                              moment, p.spread, apart))
-        return contacts, forces
+        return contacts
 
     def _point_variance(self, state: ModelState, residual: Array, points: list[_Point],
                         world: list[Array]) -> Array:
