@@ -65,10 +65,10 @@ class EstimatedContact:
         moment: (3,) estimated moment [Nm] about the point with ``full_wrench``, else None.
         spread: radius [m] of the set of points that explain the residual as well as
             ``point`` (0 when the point comes from a camera, a tracker or the user).
-        disagreement: with ``cross_check``, the distance [m] from a camera or tracker point
-            to the nearest point the residual alone gives (None otherwise): a large value
-            flags a wrong sighting (a hand near the robot but not the one touching it) or a
-            contact elsewhere.
+        disagreement: with ``cross_check``, how far [m] a camera or tracker point lies
+            outside the points the residual alone allows (its point and spread): 0 when
+            they agree, large for a wrong sighting (a hand near the robot but not the one
+            touching it) or a contact elsewhere; None without a cross-check.
     """
 
     link: int
@@ -226,7 +226,7 @@ class VirtualForceSensor:
         self._seen: list[_Point] = []  # located contacts, in link frames
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
-        self._cross: list[Array] = []  # with cross_check: the residual's points for this tick [m]
+        self._cross: list[tuple[Array, float]] = []  # with cross_check: the residual's points and spreads [m]
         self._point_var = None
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
@@ -498,7 +498,7 @@ class VirtualForceSensor:
             self._from_residual(state, residual, detection)
         elif self.cross_check and self.fallback is not None and detection.link is not None:
             self._locating = True  # the residual's own answer, to compare (and warm for an occlusion)
-            self._cross = [c.point for c in self.fallback.update(state, residual, detection.link)]
+            self._cross = [(c.point, c.spread) for c in self.fallback.update(state, residual, detection.link)]
         return self._seen
 
     def _local(self, link: int, point: Array, q0: Array | None, state: ModelState) -> Array:
@@ -542,7 +542,7 @@ class VirtualForceSensor:
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
             if self._cross and p.source in ("camera", "hands"):
-                apart = min(float(np.linalg.norm(w - c)) for c in self._cross)
+                apart = min(max(float(np.linalg.norm(w - c)) - spread, 0.0) for c, spread in self._cross)
             contacts.append(EstimatedContact(p.link, w, forces.forces[k], std[k], kind, dims, p.source, P,
                                              moment, p.spread, apart))
         return contacts

@@ -138,10 +138,12 @@ def make_sensor(args: argparse.Namespace, robot: RobotModel, **options: Any) -> 
     return VirtualForceSensor(robot, gain=per_joint(args.gain, "--gain", robot.n), friction=friction, **options)
 
 
-def run_to_table(args: argparse.Namespace, sensor: VirtualForceSensor, **table: Any) -> RunSummary:
-    """Run the sensor over ``args.log`` (with ``args.tare`` seconds of tare) into ``args.out``."""
+def run_to_table(args: argparse.Namespace, sensor: VirtualForceSensor, frames: Any = None,
+                 **table: Any) -> RunSummary:
+    """Run the sensor over ``args.log`` (with ``args.tare`` seconds of tare, and camera or
+    tracker ``frames``) into ``args.out``."""
     from vfsensor.runner import run_file
 
     tare = (0.0, float(args.tare)) if args.tare > 0 else None
     return run_file(sensor, args.log, args.out, tare=tare, use_dq=not args.no_dq,
-                    tolerate_faults=args.tolerate_faults, joint_states=args.joint_states, **table)
+                    tolerate_faults=args.tolerate_faults, joint_states=args.joint_states, frames=frames, **table)

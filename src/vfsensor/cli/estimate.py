@@ -34,6 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--localize", choices=("none", "residual"), default="none",
                    help="without --contact: 'residual' locates each detected contact from the residual alone and "
                         "writes c{k}_link, c{k}_x..z, c{k}_spread beside f{k}_x..z; 'none' (default) detects only")
+    p.add_argument("--recording", metavar="DIR",
+                   help="a depth recording of the same run (camera.json, frames.csv, depth files): each frame "
+                        "locates the contacts at its time stamp; the residual locates them while the camera sees "
+                        "none, and c{k}_disagreement [m] says how far the residual's point is from the camera's")
+    p.add_argument("--hands", metavar="HANDS.csv",
+                   help="tracked hand positions (t, h1_x..h1_z[, h2_x..h2_z], base frame) locating the contacts "
+                        "as --recording does (with --recording: instead of its own hands.csv)")
     p.add_argument("--full-wrench", action="store_true", help="estimate a moment at each contact too (6 unknowns)")
     p.add_argument("--residual-std", default=None,
                    help="residual noise std [Nm], one or n values: sets the force estimate's regularization and "
@@ -84,14 +91,36 @@ def run(args: argparse.Namespace) -> None:
     detector = ContactDetector(robot.n, args.threshold if args.mode == "norm" else np.full(robot.n, args.threshold),
                                mode=args.mode, collision_threshold=args.collision_threshold,
                                highpass_cutoff=args.highpass)
+    seeing = args.recording is not None or args.hands is not None
+    if contacts and (args.localize != "none" or seeing):
+        raise InputError("--localize, --recording and --hands locate contacts when no --contact is given; "
+                         "give one or the other")
+    camera, frames = _frames(args, robot) if seeing else (None, None)
     sensor = make_sensor(args, robot, detector=detector, residual_std=std, full_wrench=args.full_wrench,
-                         method=args.method, force_scale=args.force_scale)
+                         method=args.method, force_scale=args.force_scale, camera=camera, cross_check=seeing,
+                         locate=seeing or args.localize == "residual")
     for link, point in contacts:
         sensor.attach(link, point)
-    if contacts and args.localize != "none":
-        raise InputError("--localize locates contacts when no --contact is given; give one or the other")
-    slots = len(contacts) or (1 if args.localize == "residual" else 0)
-    summary = run_to_table(args, sensor, slots=slots, full_wrench=args.full_wrench,
-                           with_std=std is not None, located=not contacts)
+    slots = len(contacts) or (2 if seeing else 1 if args.localize == "residual" else 0)
+    try:
+        summary = run_to_table(args, sensor, slots=slots, full_wrench=args.full_wrench, with_std=std is not None,
+                               located=not contacts, cross_checked=seeing, frames=frames)
+    finally:
+        if sensor.perception is not None:
+            sensor.perception.close()
     what = f", forces at {len(contacts)} point(s)" if contacts else ""
     print(f"wrote {summary.samples} samples to {args.out}: {summary.events} contact(s) detected{what}")
+
+
+def _frames(args: argparse.Namespace, robot: RobotModel) -> tuple[Any, Any]:
+    """The camera of ``--recording`` (or None) and its frames (t, depth, hands) in time order,
+    the depth images read as they are reached."""
+    from vfsensor.io.recording import read_hand_track, read_recording
+
+    if args.recording is None:
+        t, hands = read_hand_track(args.hands)
+        return None, ((float(s), None, h) for s, h in zip(t, hands))
+    rec = read_recording(args.recording, robot.n, hands=args.hands)
+    tracked = rec.hands
+    return rec.camera, ((float(rec.t[i]), rec.depth(i), None if tracked is None else tracked[i])
+                        for i in range(len(rec)))

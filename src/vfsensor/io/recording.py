@@ -210,6 +210,16 @@ class DepthRecording:
 
 def read_hands(path: str | Path, t: Array) -> Array:
     """Hand positions (N, k, 3) [m] from ``hands.csv``, on the frames' time stamps ``t``."""
+    stamps, hands = read_hand_track(path)
+    if len(stamps) != len(t) or not np.allclose(stamps, t, atol=1e-6):
+        raise LogFormatError(f"{path}: time stamps must be those of frames.csv ({len(t)} rows), "
+                             f"got {len(stamps)} rows")
+    return hands
+
+
+def read_hand_track(path: str | Path) -> tuple[Array, Array]:
+    """A hand tracker's log (columns t, h1_x, h1_y, h1_z[, h2_x, ...]): its time stamps (N,)
+    [s] and hand positions (N, k, 3) [m], base frame (NaN: untracked)."""
     path = Path(path)
     if not path.is_file():
         raise LogFormatError(f"hands file not found: {path}")
@@ -223,9 +233,6 @@ def read_hands(path: str | Path, t: Array) -> Array:
         raise LogFormatError(f"{path}: need columns h1_x, h1_y, h1_z (and optionally h2_x, h2_y, h2_z); "
                              f"found {', '.join(cols)}")
     check_time(cols["t"], str(path))
-    if len(cols["t"]) != len(t) or not np.allclose(cols["t"], t, atol=1e-6):
-        raise LogFormatError(f"{path}: time stamps must be those of frames.csv ({len(t)} rows), "
-                             f"got {len(cols['t'])} rows")
     hands = np.stack([np.column_stack([cols[f"h{j + 1}_{a}"] for a in "xyz"]) for j in range(k)], axis=1)
     partial = np.isnan(hands).any(axis=2) & ~np.isnan(hands).all(axis=2)
     if partial.any():
@@ -234,7 +241,7 @@ def read_hands(path: str | Path, t: Array) -> Array:
                              "leave all three empty for an untracked hand")
     if np.isinf(hands).any():
         raise LogFormatError(f"{path}: infinite hand coordinates")
-    return hands
+    return np.asarray(cols["t"], dtype=float), hands
 
 
 def _read_bounded(path: Path, limit: int, missing: str, too_large: str) -> bytes:

@@ -412,6 +412,15 @@ def simulate_touches(seed: int = 0, duration: float = 3.0, hands: int = 1, noise
     new random contact points; the hands approach, press with a random 5-20 N (ramped),
     half of them slide up to 3 cm, and withdraw. Frames come at ``rate`` [Hz].
     """
+    return simulate_touch_run(seed, duration, hands, noise, episode, rate, robot, progress)[0]
+
+
+def simulate_touch_run(seed: int = 0, duration: float = 3.0, hands: int = 1, noise: bool = True,
+                       episode: float = 1.5, rate: float = 30.0, robot: str | RobotModel = "lwr4",
+                       progress: bool = False) -> tuple[list[TouchFrame], dict[str, Array]]:
+    """``simulate_touches``' frames and the joint signals of the same run at the world's
+    rate: columns t, q1.., dq1.., tau1.. (measured), tau_ext1.. (true) of every episode
+    in turn (each episode starts from its own configuration: the log jumps there)."""
     from vfsensor.sim.camera import DepthNoise, SimDepthCamera
     from vfsensor.sim.controllers import JointTracker, hold
 
@@ -422,6 +431,7 @@ def simulate_touches(seed: int = 0, duration: float = 3.0, hands: int = 1, noise
     model = RobotModel.load(robot)
     rng = np.random.default_rng(seed)
     frames: list[TouchFrame] = []
+    runs: list[dict[str, Array]] = []
     episodes = max(1, int(round(duration / episode)))
     for e in bar(range(episodes), "touch episodes", progress):
         probe = World(model)
@@ -467,6 +477,10 @@ def simulate_touches(seed: int = 0, duration: float = 3.0, hands: int = 1, noise
                                      np.array([c[1] for c in truth]), np.array([c[0] for c in truth]),
                                      sim_cam.camera))
 
-        world.run(episode - 1.0 / rate / 2, JointTracker(hold(q0)), on_sample=grab)
+        signals = world.run(episode - 1.0 / rate / 2, JointTracker(hold(q0)), on_sample=grab).columns()
+        run = {"t": signals["t"] + offset}  # the joint signals (the agents' truth columns differ per episode)
+        run |= {f"{name}{j + 1}": signals[f"{name}{j + 1}"] for name in ("q", "dq", "tau", "tau_ext")
+                for j in range(model.n)}
+        runs.append(run)
         sim_cam.close()
-    return frames
+    return frames, {name: np.concatenate([r[name] for r in runs]) for name in runs[0]}

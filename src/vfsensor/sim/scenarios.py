@@ -16,7 +16,7 @@ from vfsensor.model import RobotModel
 from vfsensor.perception.surface import surface_samples
 from vfsensor.sim.agents import PointForce
 from vfsensor.sim.controllers import JointTracker, sinusoids
-from vfsensor.sim.hands import simulate_touches
+from vfsensor.sim.hands import simulate_touch_run
 from vfsensor.sim.world import Recording, SensorNoise, World
 
 # A posture away from singularities and limits, and a motion with joint speeds up to 1 rad/s.
@@ -110,8 +110,10 @@ def record_touches(out_dir: str | Path, seed: int = 0, duration: float = 6.0, ha
     configuration and ``hands`` hands touching random points of random links 3..7 (approach,
     press with 5-20 N, withdraw), seen by the world's Kinect (640x480 at 30 Hz). Besides the
     recording it writes ``hands.csv`` (the true palm centres, plus ``tracker_noise`` [m] of
-    white noise; empty when a hand is out of the scene) and ``truth.csv``
-    (t, h{k}_contact, h{k}_link, h{k}_px/_py/_pz contact point [m], h{k}_x/_y/_z force [N]).
+    white noise; empty when a hand is out of the scene), ``truth.csv``
+    (t, h{k}_contact, h{k}_link, h{k}_px/_py/_pz contact point [m], h{k}_x/_y/_z force [N])
+    and ``joints.csv``, the joint-signal log of the run at 1 kHz (t, q, dq, tau measured,
+    tau_ext true), for ``vfsensor estimate joints.csv --recording FOLDER``.
 
     Args:
         out_dir: output folder.
@@ -128,8 +130,8 @@ def record_touches(out_dir: str | Path, seed: int = 0, duration: float = 6.0, ha
     Returns:
         the recording folder.
     """
-    frames = simulate_touches(seed=seed, duration=duration, hands=hands, noise=noise, episode=episode,
-                              progress=progress, robot=robot)
+    frames, joints = simulate_touch_run(seed=seed, duration=duration, hands=hands, noise=noise, episode=episode,
+                                        progress=progress, robot=robot)
     rng = np.random.default_rng(seed + 7919)
     t = np.array([f.t for f in frames])
     hand_pos = np.array([f.hands for f in frames])
@@ -147,6 +149,7 @@ def record_touches(out_dir: str | Path, seed: int = 0, duration: float = 6.0, ha
             truth[f"h{k + 1}_{a}"] = [f.truth_force[k][j] for f in frames]
     truth = {k: np.asarray(v, dtype=float) for k, v in truth.items()}
     write_table(folder / "truth.csv", truth)
+    write_table(folder / "joints.csv", joints)
     return folder
 
 
