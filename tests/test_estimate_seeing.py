@@ -11,6 +11,7 @@ import pytest
 
 from vfsensor.cli import main
 from vfsensor.io.log import read_table
+from vfsensor.sim.hands import EPISODE_GAP
 from vfsensor.sim.scenarios import record_touches
 
 pytestmark = pytest.mark.slow  # a simulated, rendered episode
@@ -18,7 +19,7 @@ pytestmark = pytest.mark.slow  # a simulated, rendered episode
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return record_touches(tmp_path_factory.mktemp("rec") / "touch", seed=3, duration=1.5, hands=1, noise=False)
+    return record_touches(tmp_path_factory.mktemp("rec") / "touch", seed=3, duration=3.0, hands=1, noise=False)
 
 
 @pytest.mark.parametrize("source", ["camera", "hands"])
@@ -51,3 +52,7 @@ def test_estimate_with_a_recording_or_a_hand_track(recording: Path, tmp_path: Pa
     assert np.all(np.asarray(gaps) < 0.02)  # the camera's point is among those the residual allows
     sources = set(np.asarray(res["c1_source"], dtype=object)[np.asarray(res["contact"]) == 1])
     assert sources <= {source, "residual"}
+    # the second episode starts elsewhere after a pause: the sensor restarts, no false contact
+    second = t >= t[0] + 1.5 + EPISODE_GAP
+    start = np.flatnonzero(second)[0]
+    assert res["valid"][start] == 0 and not np.any(np.asarray(res["contact"])[start: start + 250])

@@ -403,6 +403,9 @@ def _hides(camera: Array, target: Array, body: Array, radius: float) -> bool:
     return bool(np.any((np.linalg.norm(body - closest, axis=1) < 2.2 * radius) & (s < 0.98)))
 
 
+EPISODE_GAP = 0.25  # [s] between touch episodes: longer than the sensor's max_gap
+
+
 def simulate_touches(seed: int = 0, duration: float = 3.0, hands: int = 1, noise: bool = True,
                      episode: float = 1.5, rate: float = 30.0, robot: str | RobotModel = "lwr4",
                      progress: bool = False) -> list[TouchFrame]:
@@ -420,7 +423,8 @@ def simulate_touch_run(seed: int = 0, duration: float = 3.0, hands: int = 1, noi
                        progress: bool = False) -> tuple[list[TouchFrame], dict[str, Array]]:
     """``simulate_touches``' frames and the joint signals of the same run at the world's
     rate: columns t, q1.., dq1.., tau1.. (measured), tau_ext1.. (true) of every episode
-    in turn (each episode starts from its own configuration: the log jumps there)."""
+    in turn (each from its own configuration, after a pause of ``EPISODE_GAP``, so that a
+    sensor over the log restarts there rather than seeing the arm leap)."""
     from vfsensor.sim.camera import DepthNoise, SimDepthCamera
     from vfsensor.sim.controllers import JointTracker, hold
 
@@ -461,7 +465,7 @@ def simulate_touch_run(seed: int = 0, duration: float = 3.0, hands: int = 1, noi
         world = World(model, agents=agents, noise=SensorNoise.realistic(seed + e))
         world.reset(q0)
         sim_cam = SimDepthCamera(world, noise=DepthNoise(seed=seed * 1000 + e) if noise else None)
-        offset = e * episode
+        offset = e * (episode + EPISODE_GAP)
         next_t = [0.0]
 
         def grab(w: World, offset: float = offset, sim_cam: SimDepthCamera = sim_cam,
