@@ -43,7 +43,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -146,30 +145,39 @@ class ForceEstimate:
     damping: float
     _factors: tuple[Array, Array, Array, Array | None, Array | float] = field(repr=False, compare=False)
     # (U_r (n, rank), filtered 1/s (rank,), Vt (m, m), joint weights or None, residual variance)
+    _derived: dict[str, Array] = field(default_factory=dict, repr=False, compare=False)  # computed on first use
 
-    @cached_property
+    @property
     def observable(self) -> Array:
         """(m, m) projector onto the observable subspace (see the class doc)."""
-        Vt = self._factors[2]
-        if self.rank == Vt.shape[0]:  # everything is observed
-            return np.eye(self.rank)
-        V_r = Vt[: self.rank].T
-        return V_r @ V_r.T
+        P = self._derived.get("observable")
+        if P is None:
+            Vt = self._factors[2]
+            V_r = Vt[: self.rank].T
+            P = self._derived["observable"] = _identity(self.rank) if self.rank == Vt.shape[0] else V_r @ V_r.T
+        return P
 
-    @cached_property
+    @property
     def gain(self) -> Array:
         """(m, n) the linear map actually applied, x^ = gain @ r."""
-        U_r, inv, Vt, weight, _ = self._factors
-        gain = (Vt[: self.rank].T * inv) @ U_r.T
-        return gain if weight is None else gain * weight
+        gain = self._derived.get("gain")
+        if gain is None:
+            U_r, inv, Vt, weight, _ = self._factors
+            gain = (Vt[: self.rank].T * inv) @ U_r.T
+            gain = self._derived["gain"] = gain if weight is None else gain * weight
+        return gain
 
-    @cached_property
+    @property
     def covariance(self) -> Array:
         """(m, m) covariance of the stacked estimate [N^2, N^2 m, N^2 m^2] (see the class doc)."""
-        var, gain = self._factors[4], self.gain
-        return (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
+        cov = self._derived.get("covariance")
+        if cov is None:
+            var, gain = self._factors[4], self.gain
+            cov = (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
+            self._derived["covariance"] = cov
+        return cov
 
-    @cached_property
+    @property
     def unobservable_basis(self) -> Array:
         """(m, m - rank) orthonormal basis of the null space of J^T."""
         return self._factors[2][self.rank:].T  # Vt is (m, m): thin only when m <= n
@@ -213,6 +221,18 @@ class ForceEstimate:
         else:
             diagonal = np.maximum(self.covariance.diagonal(), 0.0)
         return np.sqrt(diagonal).reshape(-1, self.block)[:, :3]
+
+
+_IDENTITIES: dict[int, Array] = {}
+
+
+def _identity(m: int) -> Array:
+    """The (m, m) identity, shared and read-only (the projector of a fully observed estimate)."""
+    eye = _IDENTITIES.get(m)
+    if eye is None:
+        eye = _IDENTITIES[m] = np.eye(m)
+        eye.flags.writeable = False
+    return eye
 
 
 def _stacked(estimate: ForceEstimate, true_stacked: Any) -> Array:
@@ -352,7 +372,7 @@ class ForceEstimator:
         s_kept = s[:rank]
         inv = s_kept / (s_kept * s_kept + lam * lam)
         w_r = r if self.weight is None else r * self.weight
-        x = Vt[:rank].T @ (inv * (U[:, :rank].T @ w_r))
+        x = (inv * (w_r @ U[:, :rank])) @ Vt[:rank]
         condition = s_max / float(s[-1]) if rank == m and s[-1] > 0 else np.inf
         per = x.reshape(-1, 6 if full else 3)
         return ForceEstimate(per[:, :3], per[:, 3:] if full else None, rank, condition, lam,

@@ -538,7 +538,7 @@ class VirtualForceSensor:
                 P, dims = forces.observable, forces.rank
             else:
                 P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
-                dims = int(np.sum(np.linalg.eigvalsh(P) > self.observable_level))
+                dims = int(np.count_nonzero(_eigenvalues(P) > self.observable_level))
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
             if self._cross and p.source in ("camera", "hands"):
@@ -600,6 +600,15 @@ def _array(value: Any, name: str, n: int) -> Array:
     if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
         return value
     return vector(value, n, name, finite=False)
+
+
+def _eigenvalues(S: Array) -> Array:
+    """The eigenvalues of a small symmetric matrix (LAPACK directly: numpy's wrapper costs
+    three times the decomposition)."""
+    from scipy.linalg.lapack import dsyevd
+
+    values, _, info = dsyevd(S, compute_v=0)
+    return values if info == 0 else np.linalg.eigvalsh(S)
 
 
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
