@@ -608,7 +608,7 @@ def _eigenvalues(S: Array) -> Array:
     from scipy.linalg.lapack import dsyevd
 
     values, _, info = dsyevd(S, compute_v=0)
-    return values if info == 0 else np.linalg.eigvalsh(S)
+    return values if info == 0 else np.asarray(np.linalg.eigvalsh(S), dtype=float)
 
 
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
