@@ -210,3 +210,30 @@ def test_a_bad_block_is_refused_whole() -> None:
     with pytest.raises(InputError, match="must be numbers"):
         sensor.update_many(["a", "b"], np.zeros((2, 7)), np.zeros((2, 7)))
     assert sensor.update(0.0, Q, np.zeros(7), np.zeros(7)).valid  # nothing changed
+
+
+def test_an_unpinned_point_widens_the_force_std_and_can_drop_observed_directions() -> None:
+    """r = J^T F at a point of link 4 (closed form). Reported at that point with a growing
+    spread, the force stays right (a pure force does not care where along its line it acts)
+    but its std grows with the spread; a direction whose std passes half the force scale no
+    longer counts as observed."""
+    from vfsensor.detection import Detection
+    from vfsensor.sensor import _Point
+
+    robot = RobotModel("lwr4")
+    state = robot.update(Q, np.zeros(7))
+    points, normals = surface_points(robot, Q, 4, 1, np.random.default_rng(0))
+    force = -30.0 * normals[0]
+    r = state.contact_jacobian(4, points[0]).T @ force
+    touch = Detection(True, 4, "intentional", 0.0)
+    for scale, dims_far in ((50.0, 3), (10.0, 2)):
+        sensor = VirtualForceSensor(robot, force_scale=scale, residual_std=0.01)
+        stds, dims = [], []
+        for spread in (0.0, 0.05, 0.2):
+            sensor._point_var = None
+            c = sensor._estimate(state, r, touch, [_Point(4, state.to_local(4, points[0]), "residual", spread)])[0][0]
+            stds.append(np.linalg.norm(c.force_std))
+            dims.append(c.observed_dims)
+            assert np.linalg.norm(c.force - force) < 0.05 * np.linalg.norm(force)
+        assert stds[0] < stds[1] < stds[2] and stds[2] > 10 * stds[0]
+        assert dims[0] == 3 and dims[2] <= dims_far

@@ -217,7 +217,7 @@ class VirtualForceSensor:
         self._estimator = ForceEstimator(self.robot.n, value, self.method, force_scale=self.force_scale,
                                          full_wrench=self.full_wrench)
         self._residual_std = value
-        self._point_var: Array | None = None  # force variance from the located points' spread
+        self._point_var: Array | None = None  # force covariance from the located points' spread
 
     def reset(self) -> None:
         """Start again (the tare bias and the attached points are kept)."""
@@ -522,14 +522,17 @@ class VirtualForceSensor:
             R, o = state.frame(p.link)
             world.append(R @ p.local + o)
         forces = self._estimator.estimate(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)])
-        std = forces.force_std()
+        std, moved = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
-            std = np.sqrt(std**2 + self._point_variance(state, residual, points, world))
-        return self._contacts(detection, points, world, forces, std), forces
+            moved = self._point_covariance(state, residual, points, world)
+            std = np.sqrt(std**2 + np.diagonal(moved, axis1=1, axis2=2))
+        return self._contacts(detection, points, world, forces, std, moved), forces
 
     def _contacts(self, detection: Detection, points: list[_Point], world: list[Array], forces: ForceEstimate,
-                  std: Array) -> list[EstimatedContact]:
-        """The tick's contacts from its points (base frame) and their force estimate."""
+                  std: Array, moved: Array | None = None) -> list[EstimatedContact]:
+        """The tick's contacts from its points (base frame) and their force estimate; ``moved``:
+        (k, 3, 3) force covariance [N^2] from the points' own uncertainty, if any. A force
+        direction whose total std exceeds half the force scale is not counted as observed."""
         block = forces.block
         kind = detection.kind if detection.kind != "none" else "intentional"
         contacts = []
@@ -539,6 +542,10 @@ class VirtualForceSensor:
             else:
                 P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
                 dims = int(np.count_nonzero(_eigenvalues(P) > self.observable_level))
+            if moved is not None and p.spread > 0:
+                b = block * k
+                total = forces.covariance[b: b + 3, b: b + 3] + moved[k]
+                dims = min(dims, int(np.count_nonzero(_eigenvalues(total) < (0.5 * self.force_scale) ** 2)))
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
             if self._cross and p.source in ("camera", "hands"):
@@ -547,16 +554,16 @@ class VirtualForceSensor:
                                              moment, p.spread, apart))
         return contacts
 
-    def _point_variance(self, state: ModelState, residual: Array, points: list[_Point],
-                        world: list[Array]) -> Array:
-        """(k, 3) force variance [N^2] from the uncertainty of residual-located points: a point
-        anywhere within its spread s (variance s^2/5 per axis) moves the force by dF/dp, taken
-        by central differences of the estimate over +-s (refreshed every POINT_STRIDE ticks:
-        the geometry changes slowly)."""
+    def _point_covariance(self, state: ModelState, residual: Array, points: list[_Point],
+                          world: list[Array]) -> Array:
+        """(k, 3, 3) force covariance [N^2] from the uncertainty of residual-located points: a
+        point anywhere within its spread s (variance s^2/5 per axis) moves the force by dF/dp,
+        taken by central differences of the estimate over +-s (refreshed every POINT_STRIDE
+        ticks: the geometry changes slowly)."""
         self._point_ticks += 1
         if self._point_var is None or self._point_var.shape[0] != len(points) or \
                 self._point_ticks % POINT_STRIDE == 0:
-            var = np.zeros((len(points), 3))
+            var = np.zeros((len(points), 3, 3))
             contacts = [ContactPoint(p.link, w) for p, w in zip(points, world)]
             for k, p in enumerate(points):
                 if p.source != "residual" or p.spread <= 0:
@@ -567,7 +574,8 @@ class VirtualForceSensor:
                         moved = list(contacts)
                         moved[k] = ContactPoint(p.link, world[k] + sign * p.spread * axis)
                         ends.append(self._estimator.estimate(state, residual, moved).forces[k])
-                    var[k] += ((ends[0] - ends[1]) / 2) ** 2 / 5
+                    change = (ends[0] - ends[1]) / 2
+                    var[k] += np.outer(change, change) / 5
             self._point_var = var
         return self._point_var
 
