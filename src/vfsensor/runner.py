@@ -26,6 +26,7 @@ from vfsensor.sensor import Estimate, VirtualForceSensor
 
 Array = NDArray[np.float64]
 Sample = tuple[float, Array, Array, "Array | None", bool]
+BLOCK = 2048  # samples run through the sensor at once
 
 
 def _samples(chunk: Log, use_dq: bool) -> Iterator[Sample]:
@@ -74,8 +75,12 @@ def _run(sensor: VirtualForceSensor, chunks: Iterator[Log], use_dq: bool,
         for chunk in chunks:
             if chunk.fault is not None and chunk.fault.any():
                 yield from (_tick(sensor, sample) for sample in _samples(chunk, use_dq))
-            else:
-                yield from sensor.update_many(chunk.t, chunk.q, chunk.tau, chunk.dq if use_dq else None)
+            else:  # in blocks, so that few estimates (each with its model state) are alive at once
+                dq = chunk.dq if use_dq else None
+                for i in range(0, len(chunk.t), BLOCK):
+                    end = i + BLOCK
+                    yield from sensor.update_many(chunk.t[i:end], chunk.q[i:end], chunk.tau[i:end],
+                                                  None if dq is None else dq[i:end])
         return
     pending, frame = iter(frames), None
     upcoming = next(pending, None)
