@@ -99,9 +99,9 @@ class SelfFilter:
     """Removes the robot from depth images of one calibrated camera.
 
     Rendering is restricted to the image region of the robot: the links' bounding spheres
-    are projected, and a ``buffer``-sized viewport is rendered there at full resolution
+    are projected, and a viewport of that region alone is rendered, at full resolution
     (at 1/2, 1/3, ... resolution, then dilated by one rendered pixel, only when the
-    robot's region is larger than the buffer).
+    region is larger than ``buffer``).
 
     Args:
         robot: the robot model (its collision shapes are rendered).
@@ -111,17 +111,18 @@ class SelfFilter:
         k_sigma: noise stds added to the margin.
         thickness: how far behind the rendered surface [m] a pixel can still be the robot.
         dilate: extra silhouette dilation [px] (calibration error).
-        buffer: (width, height) [px] of the rendered viewport.
+        buffer: (width, height) [px], the largest rendered viewport (default: the image's).
     """
 
     def __init__(self, robot: RobotModel, camera: DepthCamera, margin: float = 0.005,
                  sigma_coef: float = 1.5e-3, k_sigma: float = 2.5, thickness: float = 0.1, dilate: int = 0,
-                 buffer: tuple[int, int] = (320, 320)) -> None:
+                 buffer: tuple[int, int] | None = None) -> None:
         if margin < 0 or sigma_coef < 0 or k_sigma < 0 or thickness < 0 or dilate < 0:
             raise InputError("self-filter margin, sigma_coef, k_sigma, thickness and dilate must be >= 0")
         self.robot, self.camera = robot, camera
         self.margin, self.sigma_coef, self.k_sigma, self.thickness = margin, sigma_coef, k_sigma, thickness
         self.dilate = int(dilate)
+        buffer = buffer or (camera.width, camera.height)
         self.buffer = (min(int(buffer[0]), camera.width), min(int(buffer[1]), camera.height))
         spec = robot_spec(robot)
         T = camera.T_base_camera
@@ -133,16 +134,26 @@ class SelfFilter:
         m = self.model
         m.stat.extent = 1.0
         m.vis.map.znear, m.vis.map.zfar = 0.05, _FAR
-        bw, bh = self.buffer
-        m.cam_resolution[0] = [bw, bh]
-        m.cam_sensorsize[0] = [bw * _PX, bh * _PX]
+        m.vis.quality.offsamples = 0  # no multisampling: one depth sample per pixel is what is read
         self.data = mujoco.MjData(m)
-        self.renderer = mujoco.Renderer(m, bh, bw)
-        self.renderer.enable_depth_rendering()
+        # MuJoCo's own offscreen context; not mujoco.Renderer, whose viewport is fixed: only
+        # the robot's region is rasterized and read back (the cost goes with the pixels)
+        self._gl: Any = mujoco.GLContext(*self.buffer)
+        self._gl.make_current()
+        self._scene = mujoco.MjvScene(m, maxgeom=10_000)
+        self._context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed z: precise far away
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True  # flat colours: no lighting work
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
         self._opt = mujoco.MjvOption()
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._cam.fixedcamid = 0
+        # window depth w (1 at the near plane, 0 at the far one) -> metric: z = d / (w + c)
+        near, far = np.float32(m.vis.map.znear), np.float32(_FAR)
+        self._c = np.float32(0.5) * (far + near) / (far - near) - np.float32(0.5)
+        self._d = far * near / (far - near)
         # per primitive: bounding sphere (centre in the link frame, radius) for the region
         self._bs_link = np.array([s.link for s in robot.shapes], dtype=np.intp)
         self._bs_centre = np.array([s.placement[:3, 3] for s in robot.shapes]).reshape(-1, 3)
@@ -151,7 +162,10 @@ class SelfFilter:
 
     def close(self) -> None:
         """Release the renderer."""
-        self.renderer.close()
+        if self._gl is not None:
+            self._context.free()
+            self._gl.free()
+            self._gl = None
 
     def region(self, placements: tuple[Array, Array], pad: float = 0.0) -> tuple[int, int, int, int] | None:
         """The image region (row0, row1, col0, col1) [px] holding the robot grown by ``pad`` [m]
@@ -208,13 +222,21 @@ class SelfFilter:
         mujoco.mj_camlight(self.model, self.data)  # camera poses are not part of mj_kinematics
         bw, bh = self.buffer
         s = int(max(np.ceil((c1 - c0) / bw), np.ceil((r1 - r0) / bh)))
-        cam = self.camera
+        w, h = -(-(c1 - c0) // s), -(-(r1 - r0) // s)
+        cam, m = self.camera, self.model
         # a camera whose viewport is the region, at 1/s resolution (pixel centres consistent)
         fx, fy = cam.fx / s, cam.fy / s
         cx, cy = (cam.cx + 0.5 - c0) / s - 0.5, (cam.cy + 0.5 - r0) / s - 0.5
-        self.model.cam_intrinsic[0] = [fx * _PX, fy * _PX, ((bw - 1) / 2 - cx) * _PX, ((bh - 1) / 2 - cy) * _PX]
-        self.renderer.update_scene(self.data, camera=self._cam, scene_option=self._opt)
-        z = self.renderer.render()
+        m.cam_resolution[0] = [w, h]
+        m.cam_sensorsize[0] = [w * _PX, h * _PX]
+        m.cam_intrinsic[0] = [fx * _PX, fy * _PX, ((w - 1) / 2 - cx) * _PX, ((h - 1) / 2 - cy) * _PX]
+        self._gl.make_current()
+        mujoco.mjv_updateScene(m, self.data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        rect = mujoco.MjrRect(0, 0, w, h)
+        mujoco.mjr_render(rect, self._scene, self._context)
+        z = np.empty((h, w), dtype=np.float32)
+        mujoco.mjr_readPixels(None, z, rect, self._context)
+        z = self._d / (z[::-1] + self._c)  # OpenGL rows run bottom-up
         low = np.where(z < 0.9 * _FAR, z, np.inf).astype(np.float32)
         high = low
         if s > 1:  # the silhouette at reduced resolution can miss up to a rendered pixel
