@@ -3,14 +3,18 @@ surfaces (independent), and the paper's Algorithm 1 reference."""
 
 from __future__ import annotations
 
+import coal
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from vfsensor.errors import InputError
-from vfsensor.model import RobotModel
+from vfsensor.model import LinkShape, RobotModel
 from vfsensor.perception.localization import Algorithm1Localizer, ContactLocalizer
-from vfsensor.perception.surface import RobotSurface, sample_surface
+from vfsensor.perception.surface import RobotSurface, _sample_shape, sample_surface
+from vfsensor.robots import example_robot_data
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +40,102 @@ def test_closest_points_match_dense_brute_force(lwr4: RobotModel, dense) -> None
         # the closest point lies on the surface, and along the normal
         assert np.max(np.abs(surface.distance(q, res.point[out]))) < 1e-9
         np.testing.assert_allclose(pts[out], res.point[out] + res.normal[out] * res.distance[out, None], atol=1e-9)
+
+
+def test_hand_queries_match_dense_brute_force(lwr4: RobotModel, dense) -> None:
+    """A few points at a time (the nearest-first path of hand queries), inside the links too."""
+    meshes, surface = dense
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        q = rng.uniform(lwr4.lower, lwr4.upper) * 0.8
+        R, p = lwr4.link_placements(q)
+        verts = np.vstack([m @ R[i].T + p[i] for i, m in enumerate(meshes)])
+        pts = p[rng.integers(1, 8, 200)] + rng.normal(0, 0.1, (200, 3))
+        few = [surface.query(q, pts[k:k + 2], (R, p)) for k in range(0, len(pts), 2)]
+        d = np.concatenate([r.distance for r in few])
+        point = np.vstack([r.point for r in few])
+        normal = np.vstack([r.normal for r in few])
+        assert (d < 0).sum() > 10 and (d > 0.002).sum() > 100
+        out = d > 0.002
+        dv, _ = cKDTree(verts).query(pts[out])
+        assert np.all(d[out] <= dv + 1e-9) and np.max(dv - d[out]) < 1.5e-3
+        # on the surface (the many-point path, vectorized), the query point along the normal
+        assert np.max(np.abs(surface.query(q, point[out], (R, p)).distance)) < 1e-9
+        np.testing.assert_allclose(pts, point + normal * d[:, None], atol=1e-9)
+        # the same closest points as the many-point path (ties between links aside)
+        many = surface.query(q, pts, (R, p))
+        np.testing.assert_allclose(d, many.distance, atol=1e-12)
+        same = np.concatenate([r.link for r in few]) == many.link
+        assert same.mean() > 0.97
+        np.testing.assert_allclose(point[same], many.point[same], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind, size", [("sphere", (0.05, 0.0)), ("capsule", (0.04, 0.08)),
+                                        ("cylinder", (0.05, 0.06)), ("box", (0.03, 0.05, 0.07))])
+def test_hand_queries_on_each_primitive(lwr4: RobotModel, kind: str, size: tuple[float, ...]) -> None:
+    """One primitive, points inside and out, one at a time: |distance| is the nearest of dense
+    surface samples, negative exactly inside the solid; the same as the many-point path."""
+    rng = np.random.default_rng(6)
+    placement = np.eye(4)
+    placement[:3, :3] = Rotation.random(random_state=7).as_matrix()
+    placement[:3, 3] = [0.1, -0.05, 0.2]
+    shape = LinkShape(1, kind, size, placement)
+    surface = RobotSurface(lwr4, shapes=[shape])
+    frames = (np.tile(np.eye(3), (lwr4.n + 1, 1, 1)), np.zeros((lwr4.n + 1, 3)))
+    local = rng.uniform(-0.1, 0.1, (300, 3))
+    points = local @ placement[:3, :3].T + placement[:3, 3]
+    few = [surface.query(None, x[None], frames) for x in points]
+    d = np.array([r.distance[0] for r in few])
+    samples = _sample_shape(shape, 0.001) @ placement[:3, :3].T + placement[:3, 3]
+    dv, _ = cKDTree(samples).query(points)
+    r, h = size[0], size[1]
+    if kind == "box":
+        inside = np.all(np.abs(local) <= size, axis=1)
+    elif kind == "cylinder":
+        inside = (np.hypot(local[:, 0], local[:, 1]) <= r) & (np.abs(local[:, 2]) <= h)
+    else:
+        inside = np.linalg.norm(local - [[0, 0, 1]] * np.clip(local[:, 2:], -h, h), axis=1) <= r
+    assert 10 < inside.sum() < 200
+    np.testing.assert_array_equal(d < 0, inside)
+    assert np.all(np.abs(d) <= dv + 1e-9) and np.max(dv - np.abs(d)) < 1e-3
+    point = np.vstack([f.point for f in few])
+    np.testing.assert_allclose(points, point + np.vstack([f.normal for f in few]) * d[:, None], atol=1e-9)
+    many = surface.query(None, points, frames)
+    np.testing.assert_allclose(d, many.distance, atol=1e-12)
+    np.testing.assert_allclose(point, many.point, atol=1e-9)
+
+
+def test_hand_queries_on_meshes_and_boxes_match_coal() -> None:
+    """The Panda (link meshes, boxes on the hand): a few points at a time against coal's
+    distances to Pinocchio's own collision geometry, and against the many-point path."""
+    if example_robot_data() is None:
+        pytest.skip("needs the robots extra: pip install vfsensor[robots]")
+    robot = RobotModel("panda")
+    surface = RobotSurface(robot)
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-1.0, 1.0, robot.n).clip(robot.lower, robot.upper)
+    R, p = robot.link_placements(q)
+    points = p[rng.integers(1, robot.n + 1, 120)] + rng.normal(0.0, 0.06, (120, 3))
+    few = [surface.query(q, x[None], (R, p)) for x in points]
+    d = np.array([r.distance[0] for r in few])
+    gdata = pin.GeometryData(robot.geometry_model)
+    pin.updateGeometryPlacements(robot.pin, robot.data, robot.geometry_model, gdata, q)
+    probe, ref = coal.Sphere(1e-9), np.full(len(points), np.inf)
+    for obj, M in zip(robot.geometry_model.geometryObjects, gdata.oMg):
+        pose = coal.Transform3s(M.rotation, M.translation)
+        for k, x in enumerate(points):
+            ref[k] = min(ref[k], coal.distance(probe, coal.Transform3s(np.eye(3), x), obj.geometry, pose,
+                                               coal.DistanceRequest(), coal.DistanceResult()))
+    outside = d > 1e-3
+    assert outside.sum() > 40 and (d < 0).sum() > 10
+    np.testing.assert_allclose(d[outside], ref[outside], atol=6e-4)
+    many = surface.query(q, points, (R, p))
+    np.testing.assert_allclose(d, many.distance, atol=1e-12)
+    link = np.array([r.link[0] for r in few])
+    assert np.mean(link == many.link) > 0.97 and 7 in link  # the hand's boxes are on link 7
+    same = link == many.link
+    np.testing.assert_allclose(np.vstack([r.point for r in few])[same], many.point[same], atol=1e-9)
+    np.testing.assert_allclose(np.vstack([r.normal for r in few])[same], many.normal[same], atol=1e-9)
 
 
 def test_sphere_and_cylinder_closed_forms(lwr4: RobotModel) -> None:

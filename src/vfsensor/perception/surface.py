@@ -16,6 +16,7 @@ Algorithm 1 (Fig. 5).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,6 +116,57 @@ def _closest_box(p: Array, size: Array) -> tuple[Array, Array, Array]:
 
 
 _CLOSEST = {"capsule": _closest_capsule, "cylinder": _closest_cylinder, "box": _closest_box}
+
+Vec = tuple[float, float, float]
+
+
+def _capsule1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_capsule`` of one point p = (x, y, z) [m]: closest point, signed distance, normal."""
+    (x, y, z), r, h = p, size[0], size[1]
+    t = min(max(z, -h), h)
+    vz = z - t
+    norm = math.sqrt(x * x + y * y + vz * vz)
+    n = (x / norm, y / norm, vz / norm) if norm > 1e-12 else (1.0, 0.0, 0.0)
+    return (n[0] * r, n[1] * r, n[2] * r + t), norm - r, n
+
+
+def _cylinder1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_cylinder`` of one point p = (x, y, z) [m]."""
+    (x, y, z), r, h = p, size[0], size[1]
+    rho = math.hypot(x, y)
+    ux, uy = (x / rho, y / rho) if rho > 1e-12 else (1.0, 0.0)
+    dr, dz, sz = rho - r, abs(z) - h, 1.0 if z >= 0 else -1.0
+    if dr <= 0 and dz <= 0:  # inside: the nearer of the side and the cap
+        if dr >= dz:
+            return (r * ux, r * uy, z), dr, (ux, uy, 0.0)
+        return (x, y, sz * h), dz, (0.0, 0.0, sz)
+    rc, zc = min(rho, r), min(max(z, -h), h)
+    c = (rc * ux, rc * uy, zc)
+    ex, ey, ez = x - c[0], y - c[1], z - zc
+    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dr > 0 and dz > 0:  # the rim
+        return c, d, (ex / d, ey / d, ez / d)
+    return c, d, (ux, uy, 0.0) if dr > 0 else (0.0, 0.0, sz)
+
+
+def _box1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_box`` of one point p = (x, y, z) [m]."""
+    q = [abs(v) - e for v, e in zip(p, size)]
+    axis = q.index(max(q))
+    face = [0.0, 0.0, 0.0]
+    face[axis] = 1.0 if p[axis] >= 0 else -1.0
+    if max(q) <= 0:  # inside: the nearest face
+        c = list(p)
+        c[axis] = face[axis] * size[axis]
+        return (c[0], c[1], c[2]), max(q), (face[0], face[1], face[2])
+    c = [min(max(v, -e), e) for v, e in zip(p, size)]
+    diff = [v - w for v, w in zip(p, c)]
+    d = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+    n = [v / d for v in diff] if d > 1e-12 else face
+    return (c[0], c[1], c[2]), d, (n[0], n[1], n[2])
+
+
+_CLOSEST1 = {"capsule": _capsule1, "cylinder": _cylinder1, "box": _box1}
 
 
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
@@ -225,17 +277,21 @@ class _LinkMesh:
     def exact(self, local: Array) -> tuple[Array, Array, Array]:
         """``closest``, exact: coal's distance of each point to the triangles' BVH."""
         c, d, n = np.zeros_like(local), np.zeros(len(local)), np.zeros_like(local)
-        res = self._result
         for k, x in enumerate(local):
-            res.clear()
-            self._at.setTranslation(x)
-            d[k] = coal.distance(self.bvh, self._origin, self._probe, self._at, self._request, res) + 1e-12
-            c[k], tri_normal = res.getNearestPoint1(), self.normals[res.b1]
-            diff = x - c[k]
-            if diff @ tri_normal < 0:
-                d[k] = -d[k]
-            n[k] = diff / d[k] if abs(d[k]) > 1e-9 else tri_normal
+            c[k], d[k], n[k] = self.exact1(x)
         return c, d, n
+
+    def exact1(self, x: Array) -> tuple[Array, float, Array]:
+        """``exact`` of one link-frame point x (3,) [m]."""
+        res = self._result
+        res.clear()
+        self._at.setTranslation(x)
+        d = coal.distance(self.bvh, self._origin, self._probe, self._at, self._request, res) + 1e-12
+        c, tri_normal = res.getNearestPoint1(), self.normals[res.b1]
+        diff = x - c
+        if diff @ tri_normal < 0:
+            d = -d
+        return c, d, diff / d if abs(d) > 1e-9 else tri_normal
 
     def closest(self, local: Array, reach: float = np.inf) -> tuple[Array, Array, Array]:
         """Closest points, signed distances (< 0 inside) and outward normals of link-frame points
@@ -302,6 +358,26 @@ class RobotSurface:
             else:
                 self._bounds.append(np.hypot(size[:, 0], size[:, 1]) if kind == "cylinder" else size[:, 0] + size[:, 1])
 
+        # every primitive and link mesh in one list, for queries of a few points (hands):
+        # bounding spheres about their origins (a mesh's: about its centre, unrotated) order
+        # them, and the exact distance is taken nearest first until no other can be nearer
+        self._one: list[tuple[str, Vec | _LinkMesh]] = []
+        links, rots, origins = [], [], []
+        for kind, link, R, t, size in self.groups:
+            self._one += [(kind, (float(a), float(b), float(c))) for a, b, c in size]
+            links.append(link)
+            rots.append(R)
+            origins.append(t)
+        self._one += [("mesh", m) for m in self.meshes]
+        links.append(np.array([m.link for m in self.meshes], dtype=np.intp))
+        rots.append(np.tile(np.eye(3), (len(self.meshes), 1, 1)))
+        origins.append(self._mesh_centres)
+        self._one_link = np.concatenate(links)
+        self._one_R, self._one_t = np.concatenate(rots).reshape(-1, 3, 3), np.concatenate(origins).reshape(-1, 3)
+        self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
+
+    FEW = 8  # exact queries of at most this many points take the nearest-first path
+
     def primitive_poses(self, rotations: Array, positions: Array) -> list[tuple[Array, Array]]:
         """Base-frame poses (R (P,3,3), t (P,3)) of each group's primitives from link frames."""
         out = []
@@ -325,6 +401,8 @@ class RobotSurface:
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         N = len(pts)
+        if reach is None and 0 < N <= self.FEW and len(self._one):
+            return self._query_few(pts, rotations, positions)
         best_d = np.full(N, np.inf)
         best_c = np.full((N, 3), np.nan)
         best_n = np.zeros((N, 3))
@@ -381,6 +459,38 @@ class RobotSurface:
             best_n[rows] = n[better] @ RL.T
             best_l[rows] = mesh.link
         return SurfaceQuery(best_c, best_d, best_l, best_n)
+
+    def _query_few(self, pts: Array, rotations: Array, positions: Array) -> SurfaceQuery:
+        """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
+        nearest first by bounding sphere, until the next one's bound exceeds the best distance."""
+        RL = rotations[self._one_link]
+        Rw = RL @ self._one_R  # (P, 3, 3) primitive frames in the base frame
+        tw = (RL @ self._one_t[:, :, None])[:, :, 0] + positions[self._one_link]
+        diff = pts[:, None, :] - tw  # (N, P, 3)
+        lower = (np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound).tolist()
+        local = np.einsum("pji,npj->npi", Rw, diff)  # R^T (x - t), each primitive's frame
+        local_list = local.tolist()
+        found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
+        for i, low in enumerate(lower):
+            best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
+            for j in sorted(range(len(low)), key=low.__getitem__):
+                if low[j] >= best[2]:
+                    break
+                kind, shape = self._one[j]
+                hit: tuple[Any, float, Any]
+                if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
+                    c, d, n = shape.exact1(local[i, j] + shape.centre)
+                    hit = (c - shape.centre, d, n)
+                else:
+                    hit = _CLOSEST1[kind](local_list[i][j], shape)
+                if hit[1] < best[2]:
+                    best = (j, hit[0], hit[1], hit[2])
+            found.append(best)
+        prim = np.array([f[0] for f in found])
+        R = Rw[prim]
+        point = np.einsum("nij,nj->ni", R, np.array([f[1] for f in found], dtype=float)) + tw[prim]
+        normal = np.einsum("nij,nj->ni", R, np.array([f[3] for f in found], dtype=float))
+        return SurfaceQuery(point, np.array([f[2] for f in found]), self._one_link[prim], normal)
 
     def distance(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> Array:
         """Signed distance [m] (N,) of base-frame points to the robot surface."""
