@@ -162,10 +162,15 @@ class SelfFilter:
 
     def close(self) -> None:
         """Release the renderer."""
-        if self._gl is not None:
+        if getattr(self, "_gl", None) is None:
+            return
+        with self._gl.as_current():  # MuJoCo's GL objects are freed in whatever context is current
             self._context.free()
-            self._gl.free()
-            self._gl = None
+        self._gl.free()
+        self._gl = None
+
+    def __del__(self) -> None:
+        self.close()
 
     def region(self, placements: tuple[Array, Array], pad: float = 0.0) -> tuple[int, int, int, int] | None:
         """The image region (row0, row1, col0, col1) [px] holding the robot grown by ``pad`` [m]
