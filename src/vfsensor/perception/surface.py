@@ -48,70 +48,67 @@ class SurfaceQuery:
 
 
 def _closest_capsule(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on capsules (spheres: half_length 0) along local z; p (P, N, 3)."""
+    """Closest points on capsules (spheres: half_length 0) along local z.
+
+    p: (3, P, N) coordinates of N points in the frames of P capsules of ``size`` (P, 2+)
+    (radius, half length) [m]. Returns the closest points (3, P, N), signed distances (P, N)
+    and outward normals (3, P, N) in those frames. (Coordinates first, here and in the other
+    closed forms: every array operation then runs over long rows.)
+    """
     r, h = size[:, 0, None], size[:, 1, None]
-    t = np.clip(p[..., 2], -h, h)
-    v = p.copy()
-    v[..., 2] -= t
-    norm = np.linalg.norm(v, axis=-1)
-    safe = np.where(norm > 1e-12, norm, 1.0)
-    n = np.where((norm > 1e-12)[..., None], v / safe[..., None], np.array([1.0, 0.0, 0.0]))
-    c = n * r[..., None]
-    c[..., 2] += t
+    x, y, z = p
+    t = np.clip(z, -h, h)
+    vz = z - t
+    norm = np.sqrt(x * x + y * y + vz * vz)
+    off = norm > 1e-12
+    safe = np.where(off, norm, 1.0)
+    n = np.stack([np.where(off, x / safe, 1.0), np.where(off, y / safe, 0.0), np.where(off, vz / safe, 0.0)])
+    c = n * r
+    c[2] += t
     return c, norm - r, n
 
 
 def _closest_cylinder(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on finite flat-capped cylinders along local z; p (P, N, 3)."""
+    """Closest points on finite flat-capped cylinders (radius, half length) along local z;
+    p (3, P, N), as ``_closest_capsule``."""
     r, h = size[:, 0, None], size[:, 1, None]
-    rho = np.hypot(p[..., 0], p[..., 1])
-    safe = np.where(rho > 1e-12, rho, 1.0)
-    ux = np.where(rho > 1e-12, p[..., 0] / safe, 1.0)
-    uy = np.where(rho > 1e-12, p[..., 1] / safe, 0.0)
-    dr, dz = rho - r, np.abs(p[..., 2]) - h
-    sz = np.where(p[..., 2] >= 0, 1.0, -1.0)
+    x, y, z = p
+    rho = np.hypot(x, y)
+    off_axis = rho > 1e-12
+    safe = np.where(off_axis, rho, 1.0)
+    ux, uy = np.where(off_axis, x / safe, 1.0), np.where(off_axis, y / safe, 0.0)
+    dr, dz = rho - r, np.abs(z) - h
+    sz = np.where(z >= 0, 1.0, -1.0)
     inside = (dr <= 0) & (dz <= 0)
-    # outside: clamp radially and axially (the closest point of the solid is on its surface)
-    rc, zc = np.minimum(rho, r), np.clip(p[..., 2], -h, h)
-    c = np.stack([rc * ux, rc * uy, zc], axis=-1)
-    d = np.linalg.norm(p - c, axis=-1)
-    # inside: the nearer of the side and the cap
-    side = inside & (dr >= dz)
+    side = inside & (dr >= dz)  # inside, nearer the side than a cap
     cap = inside & ~side
-    c[side] = np.stack([(r * ux)[side], (r * uy)[side], p[..., 2][side]], axis=-1)
-    c[cap] = np.stack([p[..., 0][cap], p[..., 1][cap], (sz * h)[cap]], axis=-1)
-    d = np.where(side, dr, np.where(cap, dz, d))
-    # normals: side, cap, or edge (diagonal) region
-    out_side = dr > 0
-    out_cap = dz > 0
-    radial = np.stack([ux, uy, np.zeros_like(ux)], axis=-1)
-    axial = np.stack([np.zeros_like(ux), np.zeros_like(ux), sz], axis=-1)
-    diff = p - c
-    dn = np.linalg.norm(diff, axis=-1, keepdims=True)
-    n = np.where((out_side & out_cap)[..., None], diff / np.where(dn > 1e-12, dn, 1.0),
-                 np.where((out_side | side)[..., None], radial, axial))
-    return c, d, n
+    # outside: clamped radially and axially; inside: onto the nearer of the side and the cap
+    rc = np.where(side, r, np.minimum(rho, r))
+    zc = np.where(cap, sz * h, np.clip(z, -h, h))
+    out_r, out_z = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+    d = np.where(inside, np.maximum(dr, dz), np.hypot(out_r, out_z))
+    # normal: radial and axial parts (both on the rim)
+    safe_d = np.where(inside, 1.0, d)
+    wr, wz = np.where(inside, side, out_r / safe_d), np.where(inside, cap, out_z / safe_d)
+    return np.stack([rc * ux, rc * uy, zc]), d, np.stack([wr * ux, wr * uy, wz * sz])
 
 
 def _closest_box(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on boxes of half sides ``size``; p (P, N, 3)."""
-    e = size[:, None, :]
+    """Closest points on boxes of half sides ``size`` (P, 3) [m]; p (3, P, N), as ``_closest_capsule``."""
+    e = size.T[:, :, None]
     q = np.abs(p) - e
-    inside = np.all(q <= 0, axis=-1)
+    depth = q.max(axis=0)  # <= 0 inside
     c = np.clip(p, -e, e)
     diff = p - c
-    d = np.linalg.norm(diff, axis=-1)
-    axis = np.argmax(q, axis=-1)
-    face = np.zeros_like(p)
-    np.put_along_axis(face, axis[..., None], 1.0, axis=-1)
-    sign = np.where(p >= 0, 1.0, -1.0)
-    # on the surface (d = 0) the nearest face's normal
-    n = np.where((d > 1e-12)[..., None], diff / np.where(d > 1e-12, d, 1.0)[..., None], face * sign)
+    d = np.sqrt(np.square(diff).sum(axis=0))
+    # the nearest face's normal: on the surface (d = 0) and inside
+    face = (np.argmax(q, axis=0) == np.arange(3)[:, None, None]) * np.where(p >= 0, 1.0, -1.0)
+    n = np.where(d > 1e-12, diff / np.where(d > 1e-12, d, 1.0), face)
+    inside = depth <= 0
     if np.any(inside):
-        c_in = np.where(face > 0, sign * e, p)
-        c = np.where(inside[..., None], c_in, c)
-        d = np.where(inside, np.max(q, axis=-1), d)
-        n = np.where(inside[..., None], face * sign, n)
+        c = np.where(inside & (face != 0), face * e, c)
+        d = np.where(inside, depth, d)
+        n = np.where(inside, face, n)
     return c, d, n
 
 
@@ -170,12 +167,12 @@ _CLOSEST1 = {"capsule": _capsule1, "cylinder": _cylinder1, "box": _box1}
 
 
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
-    """Closest points on triangles (a, b, c) to points p, all (..., 3) (Ericson, Real-Time
-    Collision Detection, 5.1.5), vectorized."""
+    """Closest points on triangles (a, b, c) to points p, all (3, ...) coordinates first
+    (Ericson, Real-Time Collision Detection, 5.1.5), vectorized."""
     ab, ac, ap = b - a, c - a, p - a
 
     def dot(u: Array, v: Array) -> Array:
-        return np.einsum("...i,...i->...", u, v)
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
     d1, d2 = dot(ab, ap), dot(ac, ap)
     bp, cp = p - b, p - c
@@ -184,7 +181,7 @@ def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = va + vb + vc
         v, w = vb / denom, vc / denom  # interior
-        out = a + ab * v[..., None] + ac * w[..., None]
+        out = a + ab * v + ac * w
         # edges and vertices, from the least to the most specific region
         t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
@@ -192,12 +189,12 @@ def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
         e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
         t_ab = d1 / (d1 - d3)
         e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(e_bc[..., None], b + (c - b) * t_bc[..., None], out)
-        out = np.where(e_ac[..., None], a + ac * t_ac[..., None], out)
-        out = np.where(e_ab[..., None], a + ab * t_ab[..., None], out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+        out = np.where(e_bc, b + (c - b) * t_bc, out)
+        out = np.where(e_ac, a + ac * t_ac, out)
+        out = np.where(e_ab, a + ab * t_ab, out)
+    out = np.where((d6 >= 0) & (d5 <= d6), c, out)
+    out = np.where((d3 >= 0) & (d4 <= d3), b, out)
+    out = np.where((d1 <= 0) & (d2 <= 0), a, out)
     return np.where(np.isfinite(out), out, a)  # degenerate triangles: a vertex
 
 
@@ -256,6 +253,9 @@ class _LinkMesh:
         self.tris = _mesh_triangles(shapes)
         cross = np.cross(self.tris[:, 1] - self.tris[:, 0], self.tris[:, 2] - self.tris[:, 0])
         self.normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-30)
+        # coordinates first for the vectorized closed forms: (vertex, coordinate, triangle), (coordinate, triangle)
+        self._vertices = np.ascontiguousarray(self.tris.transpose(1, 2, 0))
+        self._normals_T = np.ascontiguousarray(self.normals.T)
         points, tri_of = _triangle_grid(self.tris, spacing)
         points = np.vstack([points, self.tris.mean(axis=1)])
         tri_of = np.concatenate([tri_of, np.arange(len(self.tris))])
@@ -294,32 +294,37 @@ class _LinkMesh:
         return c, d, diff / d if abs(d) > 1e-9 else tri_normal
 
     def closest(self, local: Array, reach: float = np.inf) -> tuple[Array, Array, Array]:
-        """Closest points, signed distances (< 0 inside) and outward normals of link-frame points
-        (N, 3); points with no tree point within ``reach`` [m] get distance inf."""
+        """Closest points (N, 3), signed distances (N,) (< 0 inside) and outward normals (N, 3)
+        of link-frame points (N, 3) [m]; points with no tree point within ``reach`` [m] get
+        distance inf (point and normal NaN)."""
+        N = len(local)
+        point, distance, normal = np.full((N, 3), np.nan), np.full(N, np.inf), np.full((N, 3), np.nan)
         k = min(self.K, self.tree.n)
         _, idx = self.tree.query(local, k=k, distance_upper_bound=reach)
-        idx = np.asarray(idx).reshape(len(local), k)
-        far = idx[:, 0] == self.tree.n
+        idx = np.asarray(idx).reshape(N, k)
+        near = np.flatnonzero(idx[:, 0] < self.tree.n)
+        idx = idx[near]
         idx = np.where(idx == self.tree.n, idx[:, :1], idx)  # fewer than k within reach: repeat the nearest
-        idx[far] = 0
-        tri = self.tri_of[idx]  # (N, k)
-        t = self.tris[tri]  # (N, k, 3, 3)
-        c = closest_on_triangles(local[:, None, :], t[..., 0, :], t[..., 1, :], t[..., 2, :])
-        diff = local[:, None, :] - c
-        d = np.linalg.norm(diff, axis=2)
-        n_tri = self.normals[tri]
+        tri = self.tri_of[idx]  # (M, k)
+        v = self._vertices[:, :, tri]  # (3 vertices, 3, M, k)
+        x = local[near].T[:, :, None]  # (3, M, 1)
+        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, M, k)
+        diff = x - c
+        d = np.sqrt(np.square(diff).sum(axis=0))
+        n_tri = self._normals_T[:, tri]
         # among equally close candidates (a shared edge or vertex) the most face-on one decides the side
-        facing = np.abs(np.einsum("nki,nki->nk", diff, n_tri)) / np.maximum(d, 1e-12)
+        facing = np.abs((diff * n_tri).sum(axis=0)) / np.maximum(d, 1e-12)
         score = np.where(d <= d.min(axis=1, keepdims=True) + 1e-9, facing, -1.0)
         j = np.argmax(score, axis=1)
-        rows = np.arange(len(local))
-        best_c, best_d, best_diff, best_n = c[rows, j], d[rows, j], diff[rows, j], n_tri[rows, j]
-        inside = np.einsum("ni,ni->n", best_diff, best_n) < 0
+        rows = np.arange(len(near))
+        best_d, best_diff, best_n = d[rows, j], diff[:, rows, j].T, n_tri[:, rows, j].T
+        inside = (best_diff * best_n).sum(axis=1) < 0
         safe = np.maximum(best_d, 1e-12)[:, None]
-        normal = np.where((best_d > 1e-9)[:, None], np.where(inside[:, None], -best_diff, best_diff) / safe, best_n)
-        distance = np.where(far, np.inf, np.where(inside, -best_d, best_d))
-        return best_c, distance, normal
-
+        point[near] = c[:, rows, j].T
+        normal[near] = np.where((best_d > 1e-9)[:, None], np.where(inside[:, None], -best_diff, best_diff) / safe,
+                                best_n)
+        distance[near] = np.where(inside, -best_d, best_d)
+        return point, distance, normal
 
 
 class RobotSurface:
@@ -407,41 +412,34 @@ class RobotSurface:
         best_c = np.full((N, 3), np.nan)
         best_n = np.zeros((N, 3))
         best_l = np.full(N, -1, dtype=np.intp)
-        poses = self.primitive_poses(rotations, positions)
-        subsets: list[tuple[NDArray[np.intp], NDArray[np.intp]]] = []
-        if reach is None:
-            subsets = [(np.arange(len(g[1])), np.arange(N)) for g in self.groups]
-        else:
-            near = np.zeros(N, dtype=bool)
-            masks = []
-            for (_, t), bound in zip(poses, self._bounds):
-                lower = np.linalg.norm(pts[:, None, :] - t[None, :, :], axis=2) - bound  # (N, P) lower bounds
-                m = lower < reach
-                masks.append(m)
-                near |= m.any(axis=1)
-            idx = np.flatnonzero(near)
-            subsets = [(np.flatnonzero(m[idx].any(axis=0)), idx) for m in masks]
-        for (kind, link, _, _, size), (R_all, t_all), (prims, idx) in zip(self.groups, poses, subsets):
-            if len(prims) == 0 or len(idx) == 0:
-                continue
-            R, t, sz, p = R_all[prims], t_all[prims], size[prims], pts[idx]
-            local = np.einsum("pji,pnj->pni", R, p[None, :, :] - t[:, None, :])  # R^T (x - t)
-            c, d, n = _CLOSEST[kind](local, sz)
+        pts_T = np.ascontiguousarray(pts.T)  # (3, N)
+        for (kind, link, _, _, size), (R, t), bound in zip(self.groups, self.primitive_poses(rotations, positions),
+                                                          self._bounds):
+            RT = R.transpose(0, 2, 1)
+            local = RT @ pts_T - RT @ t[:, :, None]  # (P, 3, N): R^T (x - t)
+            if reach is not None:  # what the bounding spheres leave within reach
+                m = np.sqrt(np.square(local).sum(axis=1)) < reach + bound[:, None]
+                prims, idx = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+                if len(prims) == 0 or len(idx) == 0:
+                    continue
+                local, R, t, size, link = local[prims][:, :, idx], R[prims], t[prims], size[prims], link[prims]
+            else:
+                idx = np.arange(N)
+            c, d, n = _CLOSEST[kind](local.transpose(1, 0, 2), size)
             k = np.argmin(d, axis=0)
             cols = np.arange(len(idx))
             dk = d[k, cols]
             better = dk < best_d[idx]
-            if np.any(better):
-                kb, rows, sel = k[better], idx[better], cols[better]
-                best_d[rows] = dk[better]
-                best_c[rows] = np.einsum("nij,nj->ni", R[kb], c[kb, sel]) + t[kb]
-                best_n[rows] = np.einsum("nij,nj->ni", R[kb], n[kb, sel])
-                best_l[rows] = link[prims][kb]
+            kb, rows, sel = k[better], idx[better], cols[better]
+            best_d[rows] = dk[better]
+            best_c[rows] = (R[kb] @ c[:, kb, sel].T[:, :, None])[:, :, 0] + t[kb]
+            best_n[rows] = (R[kb] @ n[:, kb, sel].T[:, :, None])[:, :, 0]
+            best_l[rows] = link[kb]
         if not self.meshes or N == 0:
             return SurfaceQuery(best_c, best_d, best_l, best_n)
         links = np.array([m.link for m in self.meshes])
         centres = np.einsum("mij,mj->mi", rotations[links], self._mesh_centres) + positions[links]
-        lowers = np.linalg.norm(pts[None, :, :] - centres[:, None, :], axis=2) - self._mesh_radii[:, None]
+        lowers = np.sqrt(np.square(pts_T[:, None, :] - centres.T[:, :, None]).sum(axis=0)) - self._mesh_radii[:, None]
         for k in np.argsort(lowers.min(axis=1)):  # nearest first: the farther ones are culled more
             mesh, lower = self.meshes[k], lowers[k]
             RL, pL = rotations[mesh.link], positions[mesh.link]
