@@ -17,8 +17,9 @@ dynamics, a force of 20 N applied where there is a contact):
 each with its median and 99th percentile [us] and its ratio to the floor. Offline: samples
 per second and peak memory of ``vfsensor residual`` and ``vfsensor estimate`` (one known
 contact) over a simulated-signal log of ``offline_minutes``. Perception: milliseconds per
-640x480 frame of the self-filter, human extraction and localization, and of the paper's
-Algorithm 1 for comparison.
+640x480 frame of the self-filter and human extraction on the LWR and the Panda (meshes),
+the localization against the paper's Algorithm 1, and microseconds per tracked hand of
+its closest surface point against one primitive's (LWR) or one mesh's (Panda) distance.
 """
 
 from __future__ import annotations
@@ -185,37 +186,110 @@ def offline_figures(minutes: float = 10.0) -> dict[str, Any]:
     return out
 
 
-def perception_figures(frames: int = 30, seed: int = 0, progress: bool = False) -> dict[str, Any]:
-    """The perception step on ``frames`` simulated 640x480 frames (two hands touching)."""
-    from vfsensor.perception.localization import Algorithm1Localizer, ContactLocalizer
+def _frame_figures(robot: RobotModel, scenes: list[Any], suffix: str = "") -> dict[str, Any]:
+    """Median milliseconds per frame of ``DepthPerception.process`` (depth only) and of its parts."""
     from vfsensor.perception.pipeline import DepthPerception
+
+    perception = DepthPerception(robot, scenes[0].camera)
+    parts: dict[str, list[float]] = {"self_filter": [], "human_extraction": []}
+    whole = []
+    try:
+        for f in scenes:
+            perception.process(f.q, f.depth)  # warm
+            t0 = time.perf_counter()
+            perception.process(f.q, f.depth)
+            whole.append(time.perf_counter() - t0)
+            for k in parts:
+                parts[k].append(perception.last.timings[k])
+    finally:
+        perception.close()
+    return {f"perception_frame_ms{suffix}": 1e3 * float(np.median(whole))} | {
+        f"{k}_ms{suffix}": float(np.median(v)) for k, v in parts.items()}
+
+
+def _hand_figures(robot: RobotModel, scenes: list[Any], floor: Callable[[Array, Array, Array], Any],
+                  suffix: str = "") -> dict[str, Any]:
+    """Microseconds of ``ContactLocalizer.locate`` for one tracked hand at a time (the link frames
+    given, as the sensor does), against ``floor(x, R, p)`` called on the same hands and frames."""
+    from vfsensor.perception.localization import ContactLocalizer
+
+    localizer = ContactLocalizer(robot)
+    cases = [(f.q, h, robot.link_placements(f.q)) for f in scenes for h in f.hands[f.truth_link > 0]]
+    query, base = [], []
+    for _ in range(20):
+        for q, h, placements in cases:
+            t0 = time.perf_counter()
+            localizer.locate(q, h[None], placements)
+            t1 = time.perf_counter()
+            floor(h, *placements)
+            query.append(t1 - t0)
+            base.append(time.perf_counter() - t1)
+    us, floor_us = 1e6 * float(np.median(query)), 1e6 * float(np.median(base))
+    return {f"hand_query_us{suffix}": us, f"hand_query_floor_us{suffix}": floor_us,
+            f"hand_query_ratio{suffix}": us / floor_us}
+
+
+def _capsule_floor(robot: RobotModel) -> Callable[[Array, Array, Array], Any]:
+    """One point's distance to one capsule of the arm (link 4's, radius 7 cm, half length 10 cm)
+    in NumPy: into the link frame, clamped to the axis, a norm."""
+    def floor(x: Array, R: Array, p: Array) -> float:
+        local = (x - p[4]) @ R[4]
+        return float(np.linalg.norm(local - [0.0, 0.0, np.clip(local[2], -0.1, 0.1)])) - 0.07
+    return floor
+
+
+def _coal_floor(robot: RobotModel) -> Callable[[Array, Array, Array], Any]:
+    """One coal distance call from the point to the collision mesh of link 4 (Pinocchio's own
+    geometry), the placements set, as the localizer needs at least once per hand."""
+    import coal
+
+    obj = next(g for g in robot.geometry_model.geometryObjects if g.parentJoint == 4)
+    offset = obj.placement.homogeneous
+    probe, at, pose = coal.Sphere(1e-9), coal.Transform3s(), coal.Transform3s()
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+
+    def floor(x: Array, R: Array, p: Array) -> float:
+        at.setTranslation(x)
+        pose.setRotation(R[4] @ offset[:3, :3])
+        pose.setTranslation(R[4] @ offset[:3, 3] + p[4])
+        result.clear()
+        return coal.distance(probe, at, obj.geometry, pose, request, result)
+    return floor
+
+
+def perception_figures(frames: int = 30, seed: int = 0, progress: bool = False) -> dict[str, Any]:
+    """The perception step on ``frames`` simulated 640x480 frames: the LWR with two hands
+    touching, and (with example-robot-data installed) the Panda, meshes, with one (``_panda``
+    figures). Per frame [ms]: the whole step and its self-filter and human extraction; the
+    exact localization against the paper's Algorithm 1 on a 5 mm mesh; per tracked hand [us]:
+    its closest surface point (``hand_query_us``) against its floor measured on the same
+    hands: one capsule distance in NumPy on the LWR (whose 11 primitives it searches), one
+    coal distance call to one link mesh on the Panda.
+    """
+    from vfsensor.perception.localization import Algorithm1Localizer, ContactLocalizer
+    from vfsensor.robots import example_robot_data
     from vfsensor.sim.hands import simulate_touches
 
+    def touching(robot: RobotModel, hands: int) -> list[Any]:
+        scenes = simulate_touches(seed=seed, duration=max(1.5, frames / 30.0), hands=hands, robot=robot,
+                                  progress=progress)
+        return ([f for f in scenes if (f.truth_link > 0).any()] or scenes)[:frames]
+
     robot = RobotModel("lwr4")
-    scenes = simulate_touches(seed=seed, duration=max(1.5, frames / 30.0), hands=2, progress=progress)
-    scenes = ([f for f in scenes if (f.truth_link > 0).any()] or scenes)[:frames]
-    perception = DepthPerception(robot, scenes[0].camera)
-    parts: dict[str, list[float]] = {"self_filter": [], "human_extraction": [], "localization": []}
-    whole = []
-    for f in scenes:
-        perception.process(f.q, f.depth)  # warm
-        t0 = time.perf_counter()
-        perception.process(f.q, f.depth)
-        whole.append(time.perf_counter() - t0)
-        for k in parts:
-            parts[k].append(perception.last.timings[k])
-    perception.close()
+    scenes = touching(robot, 2)
+    out: dict[str, Any] = {"frames": len(scenes), "image": "640x480"} | _frame_figures(robot, scenes)
     fast, alg1 = ContactLocalizer(robot), Algorithm1Localizer(robot, spacing=0.005)
     f = scenes[len(scenes) // 2]
     loc_ms = min(_median_ms(lambda: fast.locate(f.q, f.hands), 200) for _ in range(3))
     alg_ms = min(_median_ms(lambda: alg1.locate(f.q, f.hands), 30) for _ in range(3))
-    return {"frames": len(scenes), "image": "640x480",
-            "perception_frame_ms": 1e3 * float(np.median(whole)),
-            "self_filter_ms": float(np.median(parts["self_filter"])),
-            "human_extraction_ms": float(np.median(parts["human_extraction"])),
-            "localization_ms": loc_ms, "algorithm1_ms": alg_ms,
-            "algorithm1_vertices": len(alg1.vertices),
+    out |= {"localization_ms": loc_ms, "algorithm1_ms": alg_ms, "algorithm1_vertices": len(alg1.vertices),
             "localization_speedup_vs_algorithm1": alg_ms / loc_ms}
+    out |= _hand_figures(robot, scenes, _capsule_floor(robot))
+    if example_robot_data() is not None:
+        panda = RobotModel("panda")
+        scenes = touching(panda, 1)
+        out |= _frame_figures(panda, scenes, "_panda") | _hand_figures(panda, scenes, _coal_floor(panda), "_panda")
+    return out
 
 
 def run_benchmark(frames: int = 30, ticks: int = 3000, offline_minutes: float = 10.0, seed: int = 0,
