@@ -138,6 +138,35 @@ def test_hand_queries_on_meshes_and_boxes_match_coal() -> None:
     np.testing.assert_allclose(np.vstack([r.normal for r in few])[same], many.normal[same], atol=1e-9)
 
 
+def _winding(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Generalized winding numbers (N,) of points (N, 3) for triangles (F, 3, 3): the solid
+    angles they subtend over 4 pi (Van Oosterom & Strackee), 1 inside a closed mesh, 0 outside."""
+    a, b, c = (tris[None, :, k] - points[:, None] for k in range(3))
+    la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+    det = np.einsum("nfi,nfi->nf", a, np.cross(b, c))
+    dot = lambda u, v: np.einsum("nfi,nfi->nf", u, v)  # noqa: E731
+    return np.arctan2(det, la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb).sum(axis=1) / (2 * np.pi)
+
+
+def test_mesh_distances_are_negative_exactly_inside() -> None:
+    """The Panda's closed link meshes: inside by winding number, whether the closest point is
+    on a face, an edge or a vertex, a few points at a time and many."""
+    if example_robot_data() is None:
+        pytest.skip("needs the robots extra: pip install vfsensor[robots]")
+    robot = RobotModel("panda")
+    rng = np.random.default_rng(8)
+    frames = (np.tile(np.eye(3), (robot.n + 1, 1, 1)), np.zeros((robot.n + 1, 3)))
+    for link in range(robot.n):
+        surface = RobotSurface(robot, links=[link])
+        mesh = surface.meshes[0]
+        points = mesh.centre + rng.normal(0.0, 0.5 * mesh.radius, (200, 3))
+        inside = _winding(points, mesh.tris) > 0.5
+        assert 10 < inside.sum() < 190
+        np.testing.assert_array_equal(surface.query(None, points, frames).distance < 0, inside)
+        few = np.array([surface.query(None, x[None], frames).distance[0] for x in points[:40]])
+        np.testing.assert_array_equal(few < 0, inside[:40])
+
+
 def test_sphere_and_cylinder_closed_forms(lwr4: RobotModel) -> None:
     q = np.zeros(7)
     surface = RobotSurface(lwr4)

@@ -208,6 +208,34 @@ def _mesh_triangles(shapes: list[LinkShape]) -> Array:
     return np.concatenate(tris) if tris else np.zeros((0, 3, 3))
 
 
+def _pseudo_normals(tris: Array, normals: Array) -> Array:
+    """Per triangle (F, 3, 3) with unit normals (F, 3): (F, 7, 3) the pseudo-normals whose side
+    of a closed mesh a point is on when its closest point lies on the face (0), on the edge
+    opposite vertex 0, 1, 2 (1-3: the sum of the two faces' normals) or on vertex 0, 1, 2 (4-6:
+    the angle-weighted sum of its faces' normals; Baerentzen & Aanaes 2005). Vertices are
+    shared by position (to 1e-9 m)."""
+    F = len(tris)
+    _, vid = np.unique(np.round(tris.reshape(-1, 3) / 1e-9), axis=0, return_inverse=True)
+    vid = vid.reshape(F, 3)
+    out = np.zeros((F, 7, 3))
+    out[:, 0] = normals
+    # corner angles, the vertex sums
+    e1, e2 = np.roll(tris, -1, axis=1) - tris, np.roll(tris, 1, axis=1) - tris
+    cos = np.einsum("fki,fki->fk", e1, e2) / np.maximum(np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2),
+                                                         1e-30)
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    vertex = np.zeros((vid.max() + 1, 3))
+    np.add.at(vertex, vid.ravel(), (angle[:, :, None] * normals[:, None, :]).reshape(-1, 3))
+    out[:, 4:] = vertex[vid]
+    # the edge opposite vertex k joins vertices k+1 and k+2
+    ends = np.sort(np.stack([np.roll(vid, -1, axis=1), np.roll(vid, -2, axis=1)], axis=2), axis=2).reshape(-1, 2)
+    _, eid = np.unique(ends, axis=0, return_inverse=True)
+    edge = np.zeros((eid.max() + 1, 3))
+    np.add.at(edge, eid.ravel(), np.repeat(normals, 3, axis=0))
+    out[:, 1:4] = edge[eid.reshape(F, 3)]
+    return out / np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-30)
+
+
 def _triangle_samples(tris: Array, spacing: float, rng: np.random.Generator) -> tuple[Array, NDArray[np.intp]]:
     """About one point per ``spacing``^2 of area [m] on triangles (F, 3, 3), area-uniform,
     and the triangle of each."""
@@ -241,27 +269,26 @@ def _triangle_grid(tris: Array, spacing: float) -> tuple[Array, NDArray[np.intp]
 
 
 class _LinkMesh:
-    """One link's mesh shapes as a triangle set in the link frame, with coal's BVH of it
-    (exact queries) and a k-d tree of points on the triangles for finding the candidate
-    triangles of many query points at once."""
+    """One link's mesh shapes as a triangle set in the link frame, with coal's BVH of it for
+    exact queries, and points on the triangles (at most one per ``CELL``) with their triangle
+    for the k-d tree of ``_MeshSet``."""
 
-    K = 6  # candidate tree points per query
     CELL = 0.005  # [m] at most one tree point per cell of this size
 
     def __init__(self, link: int, shapes: list[LinkShape], spacing: float = 0.01) -> None:
-        self.link, self.spacing = link, spacing
+        self.link = link
         self.tris = _mesh_triangles(shapes)
         cross = np.cross(self.tris[:, 1] - self.tris[:, 0], self.tris[:, 2] - self.tris[:, 0])
         self.normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-30)
-        # coordinates first for the vectorized closed forms: (vertex, coordinate, triangle), (coordinate, triangle)
-        self._vertices = np.ascontiguousarray(self.tris.transpose(1, 2, 0))
-        self._normals_T = np.ascontiguousarray(self.normals.T)
+        self._pseudo = _pseudo_normals(self.tris, self.normals)
         points, tri_of = _triangle_grid(self.tris, spacing)
         points = np.vstack([points, self.tris.mean(axis=1)])
         tri_of = np.concatenate([tri_of, np.arange(len(self.tris))])
         # one point per cell: a dense mesh costs no more to search than a coarse one
         _, first = np.unique(np.floor(points / self.CELL).astype(np.int64), axis=0, return_index=True)
-        self.tree, self.tri_of = cKDTree(points[first]), tri_of[first]
+        self.points, self.tri_of = points[first], tri_of[first]
+        # tree points are within a cell and the grid spacing of any surface point
+        self.slack = spacing + self.CELL
         self.bvh = coal.BVHModelOBBRSS()
         vertices = self.tris.reshape(-1, 3)
         self.bvh.beginModel(len(self.tris), len(vertices))
@@ -270,12 +297,13 @@ class _LinkMesh:
         self.bvh.endModel()
         self._probe, self._request, self._result = coal.Sphere(1e-12), coal.DistanceRequest(), coal.DistanceResult()
         self._origin, self._at = coal.Transform3s(), coal.Transform3s()
-        lo, hi = self.tris.reshape(-1, 3).min(axis=0), self.tris.reshape(-1, 3).max(axis=0)
-        self.centre = (lo + hi) / 2
-        self.radius = float(np.max(np.linalg.norm(self.tris.reshape(-1, 3) - self.centre, axis=1)))
+        self.lo, self.hi = vertices.min(axis=0), vertices.max(axis=0)  # its box in the link frame
+        self.centre = (self.lo + self.hi) / 2
+        self.radius = float(np.max(np.linalg.norm(vertices - self.centre, axis=1)))
 
     def exact(self, local: Array) -> tuple[Array, Array, Array]:
-        """``closest``, exact: coal's distance of each point to the triangles' BVH."""
+        """Closest points (N, 3), signed distances (N,) (< 0 inside) and outward normals (N, 3)
+        of link-frame points (N, 3) [m], exact: coal's distance to the triangles' BVH."""
         c, d, n = np.zeros_like(local), np.zeros(len(local)), np.zeros_like(local)
         for k, x in enumerate(local):
             c[k], d[k], n[k] = self.exact1(x)
@@ -287,42 +315,76 @@ class _LinkMesh:
         res.clear()
         self._at.setTranslation(x)
         d = coal.distance(self.bvh, self._origin, self._probe, self._at, self._request, res) + 1e-12
-        c, tri_normal = res.getNearestPoint1(), self.normals[res.b1]
+        c = res.getNearestPoint1()
+        # inside or out: the pseudo-normal of the face, edge or vertex the closest point lies on
+        # (barycentric coordinates in plain floats: a few microseconds less than in NumPy)
+        (ax, ay, az), (bx, by, bz), (ex, ey, ez) = self.tris[res.b1].tolist()
+        cx, cy, cz = c.tolist()
+        u0, u1, u2, w0, w1, w2 = bx - ax, by - ay, bz - az, ex - ax, ey - ay, ez - az
+        p0, p1, p2 = cx - ax, cy - ay, cz - az
+        d00, d01, d11 = u0 * u0 + u1 * u1 + u2 * u2, u0 * w0 + u1 * w1 + u2 * w2, w0 * w0 + w1 * w1 + w2 * w2
+        d20, d21 = p0 * u0 + p1 * u1 + p2 * u2, p0 * w0 + p1 * w1 + p2 * w2
+        den = d00 * d11 - d01 * d01
+        v, w = ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den) if den > 0 else (0.0, 0.0)
+        on_edge = (1.0 - v - w < 1e-6, v < 1e-6, w < 1e-6)  # next to vertex 0, 1, 2's opposite edge
+        region = 0 if not any(on_edge) else (1 + on_edge.index(True) if sum(on_edge) == 1
+                                             else 4 + on_edge.index(False))
+        pseudo = self._pseudo[res.b1, region]
         diff = x - c
-        if diff @ tri_normal < 0:
+        if diff @ pseudo < 0:
             d = -d
-        return c, d, diff / d if abs(d) > 1e-9 else tri_normal
+        return c, d, diff / d if abs(d) > 1e-9 else pseudo
 
-    def closest(self, local: Array, reach: float = np.inf) -> tuple[Array, Array, Array]:
-        """Closest points (N, 3), signed distances (N,) (< 0 inside) and outward normals (N, 3)
-        of link-frame points (N, 3) [m]; points with no tree point within ``reach`` [m] get
-        distance inf (point and normal NaN)."""
-        N = len(local)
-        point, distance, normal = np.full((N, 3), np.nan), np.full(N, np.inf), np.full((N, 3), np.nan)
+
+class _MeshSet:
+    """All link meshes for many points at once: one k-d tree of every mesh's tree points, each
+    mesh's moved ``GAP`` apart along x (a query point in mesh k's link frame, moved alike, finds
+    only its own mesh's points), whose nearest points' triangles are the candidates, all solved
+    in one vectorized pass."""
+
+    K = 6  # candidate tree points per query
+    GAP = 1000.0  # [m]
+
+    def __init__(self, meshes: list[_LinkMesh]) -> None:
+        start = np.cumsum([0] + [len(m.tris) for m in meshes])
+        self.tree = cKDTree(np.vstack([m.points + np.array([k * self.GAP, 0.0, 0.0]) for k, m in enumerate(meshes)]))
+        self.tri_of = np.concatenate([m.tri_of + start[k] for k, m in enumerate(meshes)])
+        tris = np.concatenate([m.tris for m in meshes])
+        # coordinates first for the vectorized closed forms: (vertex, coordinate, triangle), (coordinate, triangle)
+        self.vertices = np.ascontiguousarray(tris.transpose(1, 2, 0))
+        self.normals = np.ascontiguousarray(np.concatenate([m.normals for m in meshes]).T)
+        self.slack = max(m.slack for m in meshes)
+
+    def closest(self, local: Array, mesh: NDArray[np.intp], reach: float) -> tuple[Array, Array, Array]:
+        """Closest points (3, M), signed distances (M,) (< 0 inside) and outward normals (3, M)
+        of link-frame points local (3, M) [m] on meshes ``mesh`` (M,); points with no tree
+        point within ``reach`` + the tree's slack [m] get distance inf (point, normal NaN)."""
+        M = local.shape[1]
+        point, distance, normal = np.full((3, M), np.nan), np.full(M, np.inf), np.full((3, M), np.nan)
+        moved = local.T + np.column_stack([mesh * self.GAP, np.zeros((M, 2))])
         k = min(self.K, self.tree.n)
-        _, idx = self.tree.query(local, k=k, distance_upper_bound=reach)
-        idx = np.asarray(idx).reshape(N, k)
+        _, idx = self.tree.query(moved, k=k, distance_upper_bound=reach + self.slack)
+        idx = np.asarray(idx).reshape(M, k)
         near = np.flatnonzero(idx[:, 0] < self.tree.n)
         idx = idx[near]
         idx = np.where(idx == self.tree.n, idx[:, :1], idx)  # fewer than k within reach: repeat the nearest
-        tri = self.tri_of[idx]  # (M, k)
-        v = self._vertices[:, :, tri]  # (3 vertices, 3, M, k)
-        x = local[near].T[:, :, None]  # (3, M, 1)
-        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, M, k)
+        tri = self.tri_of[idx]  # (m, k)
+        v = self.vertices[:, :, tri]  # (3 vertices, 3, m, k)
+        x = local[:, near, None]  # (3, m, 1)
+        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, m, k)
         diff = x - c
         d = np.sqrt(np.square(diff).sum(axis=0))
-        n_tri = self._normals_T[:, tri]
+        n_tri = self.normals[:, tri]
         # among equally close candidates (a shared edge or vertex) the most face-on one decides the side
         facing = np.abs((diff * n_tri).sum(axis=0)) / np.maximum(d, 1e-12)
         score = np.where(d <= d.min(axis=1, keepdims=True) + 1e-9, facing, -1.0)
         j = np.argmax(score, axis=1)
         rows = np.arange(len(near))
-        best_d, best_diff, best_n = d[rows, j], diff[:, rows, j].T, n_tri[:, rows, j].T
-        inside = (best_diff * best_n).sum(axis=1) < 0
-        safe = np.maximum(best_d, 1e-12)[:, None]
-        point[near] = c[:, rows, j].T
-        normal[near] = np.where((best_d > 1e-9)[:, None], np.where(inside[:, None], -best_diff, best_diff) / safe,
-                                best_n)
+        best_d, best_diff, best_n = d[rows, j], diff[:, rows, j], n_tri[:, rows, j]
+        inside = (best_diff * best_n).sum(axis=0) < 0
+        point[:, near] = c[:, rows, j]
+        normal[:, near] = np.where(best_d > 1e-9, np.where(inside, -best_diff, best_diff) / np.maximum(best_d, 1e-12),
+                                   best_n)
         distance[near] = np.where(inside, -best_d, best_d)
         return point, distance, normal
 
@@ -343,8 +405,12 @@ class RobotSurface:
         mesh_links = sorted({s.link for s in self.shapes if s.kind == "mesh"})
         self.meshes = [_LinkMesh(i, [s for s in self.shapes if s.kind == "mesh" and s.link == i])
                        for i in mesh_links]
+        self._mesh_set = _MeshSet(self.meshes) if self.meshes else None
+        self._mesh_links = np.array([m.link for m in self.meshes], dtype=np.intp)
         self._mesh_centres = np.array([m.centre for m in self.meshes]).reshape(-1, 3)
         self._mesh_radii = np.array([m.radius for m in self.meshes])
+        self._mesh_lo = np.array([m.lo for m in self.meshes]).reshape(-1, 3, 1)
+        self._mesh_hi = np.array([m.hi for m in self.meshes]).reshape(-1, 3, 1)
         self.groups: list[tuple[str, NDArray[np.intp], Array, Array, Array]] = []
         self._bounds: list[Array] = []
         for kind in ("capsule", "cylinder", "box"):
@@ -437,19 +503,37 @@ class RobotSurface:
             best_l[rows] = link[kb]
         if not self.meshes or N == 0:
             return SurfaceQuery(best_c, best_d, best_l, best_n)
-        links = np.array([m.link for m in self.meshes])
-        centres = np.einsum("mij,mj->mi", rotations[links], self._mesh_centres) + positions[links]
-        lowers = np.sqrt(np.square(pts_T[:, None, :] - centres.T[:, :, None]).sum(axis=0)) - self._mesh_radii[:, None]
+        links = self._mesh_links
+        RT = rotations[links].transpose(0, 2, 1)
+        local = RT @ pts_T - RT @ positions[links][:, :, None]  # (M, 3, N) in each mesh's link frame
+        # signed distances to the meshes' boxes in their link frames: lower bounds (inside too)
+        q = np.maximum(self._mesh_lo - local, local - self._mesh_hi)
+        lowers = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=1)) + np.minimum(q.max(axis=1), 0.0)
+        if reach is not None:
+            assert self._mesh_set is not None
+            # every (mesh, point) pair that can do better than the primitives, at once
+            ks, rows = np.nonzero(lowers < np.minimum(best_d, reach))
+            x = np.ascontiguousarray(local[ks, :, rows].T)  # (3, pairs)
+            c, d, n = self._mesh_set.closest(x, ks, reach)
+            # the best pair of each point: nearest first, then the first of each point
+            order = np.lexsort((d, rows))
+            first = order[np.flatnonzero(np.diff(rows[order], prepend=-1))]
+            first = first[d[first] < best_d[rows[first]]]
+            k, r = ks[first], rows[first]
+            R = rotations[links][k]
+            best_d[r] = d[first]
+            best_c[r] = (R @ c[:, first].T[:, :, None])[:, :, 0] + positions[links][k]
+            best_n[r] = (R @ n[:, first].T[:, :, None])[:, :, 0]
+            best_l[r] = links[k]
+            return SurfaceQuery(best_c, best_d, best_l, best_n)
         for k in np.argsort(lowers.min(axis=1)):  # nearest first: the farther ones are culled more
             mesh, lower = self.meshes[k], lowers[k]
             RL, pL = rotations[mesh.link], positions[mesh.link]
-            # a point can only do better if its distance to the bounding sphere is below its best
-            sel = np.flatnonzero((lower < best_d) & ((lower < reach) if reach is not None else True))
+            # a point can only do better if its distance to the box is below its best
+            sel = np.flatnonzero(lower < best_d)
             if len(sel) == 0:
                 continue
-            local = (pts[sel] - pL) @ RL
-            # tree points are within a cell (and the grid spacing) of any surface point: a looser bound
-            c, d, n = mesh.exact(local) if reach is None else mesh.closest(local, reach + mesh.spacing + mesh.CELL)
+            c, d, n = mesh.exact(local[k, :, sel])
             better = d < best_d[sel]
             rows = sel[better]
             best_d[rows] = d[better]
