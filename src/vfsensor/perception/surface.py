@@ -550,7 +550,7 @@ class RobotSurface:
         tw = (RL @ self._one_t[:, :, None])[:, :, 0] + positions[self._one_link]
         diff = pts[:, None, :] - tw  # (N, P, 3)
         lower = (np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound).tolist()
-        local = np.einsum("pji,npj->npi", Rw, diff)  # R^T (x - t), each primitive's frame
+        local = (diff[:, :, None, :] @ Rw)[:, :, 0]  # R^T (x - t), each primitive's frame
         local_list = local.tolist()
         found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
         for i, low in enumerate(lower):
@@ -562,17 +562,25 @@ class RobotSurface:
                 hit: tuple[Any, float, Any]
                 if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
                     c, d, n = shape.exact1(local[i, j] + shape.centre)
-                    hit = (c - shape.centre, d, n)
+                    hit = ((c - shape.centre).tolist(), d, n.tolist())
                 else:
                     hit = _CLOSEST1[kind](local_list[i][j], shape)
                 if hit[1] < best[2]:
                     best = (j, hit[0], hit[1], hit[2])
             found.append(best)
-        prim = np.array([f[0] for f in found])
-        R = Rw[prim]
-        point = np.einsum("nij,nj->ni", R, np.array([f[1] for f in found], dtype=float)) + tw[prim]
-        normal = np.einsum("nij,nj->ni", R, np.array([f[3] for f in found], dtype=float))
-        return SurfaceQuery(point, np.array([f[2] for f in found]), self._one_link[prim], normal)
+        # the winners back to the base frame in plain floats (cheaper than NumPy for a few points)
+        Rl, tl = Rw.tolist(), tw.tolist()
+        point, normal = [], []
+        for j, c, _, n in found:
+            (r0, r1, r2), t = Rl[j], tl[j]
+            c0, c1, c2 = c
+            n0, n1, n2 = n
+            point.append((r0[0] * c0 + r0[1] * c1 + r0[2] * c2 + t[0], r1[0] * c0 + r1[1] * c1 + r1[2] * c2 + t[1],
+                          r2[0] * c0 + r2[1] * c1 + r2[2] * c2 + t[2]))
+            normal.append((r0[0] * n0 + r0[1] * n1 + r0[2] * n2, r1[0] * n0 + r1[1] * n1 + r1[2] * n2,
+                           r2[0] * n0 + r2[1] * n1 + r2[2] * n2))
+        return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
+                            self._one_link[[f[0] for f in found]], np.array(normal))
 
     def distance(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> Array:
         """Signed distance [m] (N,) of base-frame points to the robot surface."""
