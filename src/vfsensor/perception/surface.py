@@ -4,14 +4,18 @@ Each link's surface is the union of its shapes (``RobotModel.shapes``: spheres, 
 capsules, boxes, triangle meshes). ``RobotSurface`` keeps every primitive's pose in its
 link frame, grouped by kind as stacked arrays, so one query transforms the query points
 into all primitive frames at once and evaluates closed-form closest points (nothing is
-rebuilt per frame). A link's meshes are one triangle set in the link frame: exact queries
-(no ``reach``: a hand's contact point) ask coal, Pinocchio's collision library, for the
-distance to its BVH point by point; the many points of a depth image (a ``reach`` given)
-are answered vectorized from a k-d tree of points on the triangles (at most one per 5 mm
-cell), whose nearest points' triangles are the candidates, each solved exactly (the closest
-triangle can be missed among much smaller ones: then the distance is over by a few mm).
-``surface_samples`` spreads points over the outer surface, the vertices of the paper's
-Algorithm 1 (Fig. 5).
+rebuilt per frame). A link's meshes are one triangle set in the link frame, inside or out
+by the pseudo-normal of the face, edge or vertex nearest (exact on closed meshes).
+
+Three paths: a few points (hands) take the primitives and meshes nearest first by bounding
+sphere, in plain-float closed forms, until no other can be nearer; many points without
+``reach`` are solved for every primitive at once; on meshes both ask coal, Pinocchio's
+collision library, for the exact distance to the link's BVH point by point. The many points
+of a depth image (a ``reach`` given) are answered vectorized from one k-d tree of points on
+all meshes' triangles (at most one per 5 mm cell), whose nearest points' triangles are the
+candidates, each solved exactly (the closest triangle can be missed among much smaller ones:
+then the distance is over by a few mm). ``surface_samples`` spreads points over the outer
+surface, the vertices of the paper's Algorithm 1 (Fig. 5).
 """
 
 from __future__ import annotations
