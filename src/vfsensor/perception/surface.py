@@ -450,6 +450,7 @@ class RobotSurface:
         self._one_link = np.concatenate(links)
         self._one_R, self._one_t = np.concatenate(rots).reshape(-1, 3, 3), np.concatenate(origins).reshape(-1, 3)
         self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
+        self._mesh_half = ((self._mesh_hi - self._mesh_lo) / 2)[:, :, 0]  # (M, 3) half sides of the boxes
 
     FEW = 8  # exact queries of at most this many points take the nearest-first path
 
@@ -553,8 +554,14 @@ class RobotSurface:
         Rw = RL @ self._one_R  # (P, 3, 3) primitive frames in the base frame
         tw = (RL @ self._one_t[:, :, None])[:, :, 0] + positions[self._one_link]
         diff = pts[:, None, :] - tw  # (N, P, 3)
-        lower = (np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound).tolist()
+        lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
         local = (diff[:, :, None, :] @ Rw)[:, :, 0]  # R^T (x - t), each primitive's frame
+        if self.meshes:  # the meshes' boxes (about their centres), tighter on long links
+            M = len(self.meshes)
+            q = np.abs(local[:, -M:]) - self._mesh_half
+            box = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=2)) + np.minimum(q.max(axis=2), 0.0)
+            lower[:, -M:] = np.maximum(lower[:, -M:], box)
+        lower = lower.tolist()
         local_list = local.tolist()
         found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
         for i, low in enumerate(lower):
