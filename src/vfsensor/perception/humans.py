@@ -203,10 +203,13 @@ def _geometric_fit(points: Array, centre: Array, radius: float, fixed: float | N
     r = radius if fixed is None else fixed
     for _ in range(steps):
         v = points - centre
-        dist = np.linalg.norm(v, axis=1)
+        dist = np.sqrt(np.einsum("ij,ij->i", v, v))
         u = v / np.maximum(dist, 1e-9)[:, None]
         J = -u if fixed is not None else np.column_stack([-u, -np.ones(len(points))])
-        step, *_ = np.linalg.lstsq(J, r - dist, rcond=None)
+        try:  # the normal equations: J has unit rows, well conditioned unless the points are collinear
+            step = np.linalg.solve(J.T @ J, J.T @ (r - dist))
+        except np.linalg.LinAlgError:
+            step, *_ = np.linalg.lstsq(J, r - dist, rcond=None)
         centre = centre + step[:3]
         if fixed is None:
             r += float(step[3])
