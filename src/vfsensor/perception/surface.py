@@ -471,7 +471,7 @@ class RobotSurface:
             points: (N, 3) base-frame query points [m].
             placements: link frames (R (n+1,3,3), p (n+1,3)) if already computed.
             reach: if given [m], only distances below it are needed: primitives and points
-                farther (by bounding spheres) are skipped; skipped points get distance inf,
+                farther (by bounding spheres and boxes) are skipped; skipped points get distance inf,
                 link -1, point NaN; results below ``reach`` are exact.
         """
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
@@ -512,8 +512,8 @@ class RobotSurface:
         RT = rotations[links].transpose(0, 2, 1)
         local = RT @ pts_T - RT @ positions[links][:, :, None]  # (M, 3, N) in each mesh's link frame
         # signed distances to the meshes' boxes in their link frames: lower bounds (inside too)
-        q = np.maximum(self._mesh_lo - local, local - self._mesh_hi)
-        lowers = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=1)) + np.minimum(q.max(axis=1), 0.0)
+        out = np.maximum(self._mesh_lo - local, local - self._mesh_hi)
+        lowers = np.sqrt(np.square(np.maximum(out, 0.0)).sum(axis=1)) + np.minimum(out.max(axis=1), 0.0)
         if reach is not None:
             assert self._mesh_set is not None
             # every (mesh, point) pair that can do better than the primitives, at once
