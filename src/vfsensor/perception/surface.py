@@ -170,6 +170,17 @@ def _box1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
 _CLOSEST1 = {"capsule": _capsule1, "cylinder": _cylinder1, "box": _box1}
 
 
+def _rotate(R: list[list[float]], v: Any) -> Vec:
+    """R v for a 3x3 R and a 3-vector v as lists (plain floats)."""
+    (a, b, c), (d, e, f), (g, h, i) = R
+    x, y, z = v
+    return a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z
+
+
+def _add(u: Any, v: Any) -> Vec:
+    return u[0] + v[0], u[1] + v[1], u[2] + v[2]
+
+
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
     """Closest points on triangles (a, b, c) to points p, all (3, ...) coordinates first
     (Ericson, Real-Time Collision Detection, 5.1.5), vectorized."""
@@ -450,6 +461,8 @@ class RobotSurface:
         self._one_link = np.concatenate(links)
         self._one_R, self._one_t = np.concatenate(rots).reshape(-1, 3, 3), np.concatenate(origins).reshape(-1, 3)
         self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
+        self._one_link_list, self._one_R_list, self._one_t_list = (self._one_link.tolist(), self._one_R.tolist(),
+                                                                   self._one_t.tolist())
         self._mesh_half = ((self._mesh_hi - self._mesh_lo) / 2)[:, :, 0]  # (M, 3) half sides of the boxes
 
     FEW = 8  # exact queries of at most this many points take the nearest-first path
@@ -550,12 +563,11 @@ class RobotSurface:
     def _query_few(self, pts: Array, rotations: Array, positions: Array) -> SurfaceQuery:
         """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
         nearest first by bounding sphere, until the next one's bound exceeds the best distance."""
-        RL = rotations[self._one_link]
-        Rw = RL @ self._one_R  # (P, 3, 3) primitive frames in the base frame
-        tw = (RL @ self._one_t[:, :, None])[:, :, 0] + positions[self._one_link]
-        diff = pts[:, None, :] - tw  # (N, P, 3)
+        # the points in every link frame, then offset from every primitive's origin in its link's
+        in_link = ((pts[:, None, :] - positions)[:, :, None, :] @ rotations)[:, :, 0]  # (N, L, 3)
+        diff = in_link[:, self._one_link] - self._one_t  # (N, P, 3)
         lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
-        local = (diff[:, :, None, :] @ Rw)[:, :, 0]  # R^T (x - t), each primitive's frame
+        local = (diff[:, :, None, :] @ self._one_R)[:, :, 0]  # in each primitive's frame
         if self.meshes:  # the meshes' boxes (about their centres), tighter on long links
             M = len(self.meshes)
             q = np.abs(local[:, -M:]) - self._mesh_half
@@ -580,16 +592,13 @@ class RobotSurface:
                     best = (j, hit[0], hit[1], hit[2])
             found.append(best)
         # the winners back to the base frame in plain floats (cheaper than NumPy for a few points)
-        Rl, tl = Rw.tolist(), tw.tolist()
+        Rl, pl = rotations.tolist(), positions.tolist()
         point, normal = [], []
         for j, c, _, n in found:
-            (r0, r1, r2), t = Rl[j], tl[j]
-            c0, c1, c2 = c
-            n0, n1, n2 = n
-            point.append((r0[0] * c0 + r0[1] * c1 + r0[2] * c2 + t[0], r1[0] * c0 + r1[1] * c1 + r1[2] * c2 + t[1],
-                          r2[0] * c0 + r2[1] * c1 + r2[2] * c2 + t[2]))
-            normal.append((r0[0] * n0 + r0[1] * n1 + r0[2] * n2, r1[0] * n0 + r1[1] * n1 + r1[2] * n2,
-                           r2[0] * n0 + r2[1] * n1 + r2[2] * n2))
+            link, R, t = self._one_link_list[j], Rl[self._one_link_list[j]], self._one_t_list[j]
+            Rp = self._one_R_list[j]
+            point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), pl[link]))
+            normal.append(_rotate(R, _rotate(Rp, n)))
         return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
                             self._one_link[[f[0] for f in found]], np.array(normal))
 
