@@ -20,6 +20,7 @@ surface, the vertices of the paper's Algorithm 1 (Fig. 5).
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -181,6 +182,14 @@ def _add(u: Any, v: Any) -> Vec:
     return u[0] + v[0], u[1] + v[1], u[2] + v[2]
 
 
+def _box_bound(p: list[float], half: list[float]) -> float:
+    """Signed distance [m] of a point p to the box of half sides ``half`` about the origin
+    (plain floats): a lower bound of the distance to anything inside the box."""
+    q = [abs(v) - e for v, e in zip(p, half)]
+    out = math.sqrt(sum(v * v for v in q if v > 0))
+    return out if out > 0 else max(q)
+
+
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
     """Closest points on triangles (a, b, c) to points p, all (3, ...) coordinates first
     (Ericson, Real-Time Collision Detection, 5.1.5), vectorized."""
@@ -314,6 +323,7 @@ class _LinkMesh:
         self._origin, self._at = coal.Transform3s(), coal.Transform3s()
         self.lo, self.hi = vertices.min(axis=0), vertices.max(axis=0)  # its box in the link frame
         self.centre = (self.lo + self.hi) / 2
+        self.half = ((self.hi - self.lo) / 2).tolist()
         self.radius = float(np.max(np.linalg.norm(vertices - self.centre, axis=1)))
 
     def exact(self, local: Array) -> tuple[Array, Array, Array]:
@@ -463,7 +473,6 @@ class RobotSurface:
         self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
         self._one_link_list, self._one_R_list, self._one_t_list = (self._one_link.tolist(), self._one_R.tolist(),
                                                                    self._one_t.tolist())
-        self._mesh_half = ((self._mesh_hi - self._mesh_lo) / 2)[:, :, 0]  # (M, 3) half sides of the boxes
 
     FEW = 8  # exact queries of at most this many points take the nearest-first path
 
@@ -562,28 +571,31 @@ class RobotSurface:
 
     def _query_few(self, pts: Array, rotations: Array, positions: Array) -> SurfaceQuery:
         """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
-        nearest first by bounding sphere, until the next one's bound exceeds the best distance."""
+        nearest first by bounding sphere (and a mesh's box), until the next one's bound exceeds
+        the best distance."""
         # the points in every link frame, then offset from every primitive's origin in its link's
         in_link = ((pts[:, None, :] - positions)[:, :, None, :] @ rotations)[:, :, 0]  # (N, L, 3)
         diff = in_link[:, self._one_link] - self._one_t  # (N, P, 3)
         lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
         local = (diff[:, :, None, :] @ self._one_R)[:, :, 0]  # in each primitive's frame
-        if self.meshes:  # the meshes' boxes (about their centres), tighter on long links
-            M = len(self.meshes)
-            q = np.abs(local[:, -M:]) - self._mesh_half
-            box = np.sqrt(np.square(np.maximum(q, 0.0)).sum(axis=2)) + np.minimum(q.max(axis=2), 0.0)
-            lower[:, -M:] = np.maximum(lower[:, -M:], box)
-        lower = lower.tolist()
         local_list = local.tolist()
         found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
-        for i, low in enumerate(lower):
+        for i, low in enumerate(lower.tolist()):
             best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
-            for j in sorted(range(len(low)), key=low.__getitem__):
-                if low[j] >= best[2]:
+            heap = [(b, j, False) for j, b in enumerate(low)]  # (lower bound, primitive, bound refined)
+            heapq.heapify(heap)
+            while heap:
+                bound, j, refined = heapq.heappop(heap)
+                if bound >= best[2]:
                     break
                 kind, shape = self._one[j]
                 hit: tuple[Any, float, Any]
                 if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
+                    if not refined:  # its box about its centre, tighter on long links: solved in its turn
+                        box = _box_bound(local_list[i][j], shape.half)
+                        if box > bound:
+                            heapq.heappush(heap, (box, j, True))
+                            continue
                     c, d, n = shape.exact1(local[i, j] + shape.centre)
                     hit = ((c - shape.centre).tolist(), d, n.tolist())
                 else:
