@@ -4,18 +4,24 @@ Each link's surface is the union of its shapes (``RobotModel.shapes``: spheres, 
 capsules, boxes, triangle meshes). ``RobotSurface`` keeps every primitive's pose in its
 link frame, grouped by kind as stacked arrays, so one query transforms the query points
 into all primitive frames at once and evaluates closed-form closest points (nothing is
-rebuilt per frame). A link's meshes are one triangle set in the link frame: exact queries
-(no ``reach``: a hand's contact point) ask coal, Pinocchio's collision library, for the
-distance to its BVH point by point; the many points of a depth image (a ``reach`` given)
-are answered vectorized from a k-d tree of points on the triangles (at most one per 5 mm
-cell), whose nearest points' triangles are the candidates, each solved exactly (the closest
-triangle can be missed among much smaller ones: then the distance is over by a few mm).
-``surface_samples`` spreads points over the outer surface, the vertices of the paper's
-Algorithm 1 (Fig. 5).
+rebuilt per frame). A link's meshes are one triangle set in the link frame, inside or out
+by the pseudo-normal of the face, edge or vertex nearest (exact on closed meshes).
+
+Three paths: a few points (hands) take the primitives and meshes nearest first by bounding
+sphere, in plain-float closed forms, until no other can be nearer; many points without
+``reach`` are solved for every primitive at once; on meshes both ask coal, Pinocchio's
+collision library, for the exact distance to the link's BVH point by point. The many points
+of a depth image (a ``reach`` given) are answered vectorized from one k-d tree of points on
+all meshes' triangles (at most one per 5 mm cell), whose nearest points' triangles are the
+candidates, each solved exactly (the closest triangle can be missed among much smaller ones:
+then the distance is over by a few mm). ``surface_samples`` spreads points over the outer
+surface, the vertices of the paper's Algorithm 1 (Fig. 5).
 """
 
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,83 +53,150 @@ class SurfaceQuery:
 
 
 def _closest_capsule(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on capsules (spheres: half_length 0) along local z; p (P, N, 3)."""
+    """Closest points on capsules (spheres: half_length 0) along local z.
+
+    p: (3, P, N) coordinates of N points in the frames of P capsules of ``size`` (P, 2+)
+    (radius, half length) [m]. Returns the closest points (3, P, N), signed distances (P, N)
+    and outward normals (3, P, N) in those frames. (Coordinates first, here and in the other
+    closed forms: every array operation then runs over long rows.)
+    """
     r, h = size[:, 0, None], size[:, 1, None]
-    t = np.clip(p[..., 2], -h, h)
-    v = p.copy()
-    v[..., 2] -= t
-    norm = np.linalg.norm(v, axis=-1)
-    safe = np.where(norm > 1e-12, norm, 1.0)
-    n = np.where((norm > 1e-12)[..., None], v / safe[..., None], np.array([1.0, 0.0, 0.0]))
-    c = n * r[..., None]
-    c[..., 2] += t
+    x, y, z = p
+    t = np.clip(z, -h, h)
+    vz = z - t
+    norm = np.sqrt(x * x + y * y + vz * vz)
+    off = norm > 1e-12
+    safe = np.where(off, norm, 1.0)
+    n = np.stack([np.where(off, x / safe, 1.0), np.where(off, y / safe, 0.0), np.where(off, vz / safe, 0.0)])
+    c = n * r
+    c[2] += t
     return c, norm - r, n
 
 
 def _closest_cylinder(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on finite flat-capped cylinders along local z; p (P, N, 3)."""
+    """Closest points on finite flat-capped cylinders (radius, half length) along local z;
+    p (3, P, N), as ``_closest_capsule``."""
     r, h = size[:, 0, None], size[:, 1, None]
-    rho = np.hypot(p[..., 0], p[..., 1])
-    safe = np.where(rho > 1e-12, rho, 1.0)
-    ux = np.where(rho > 1e-12, p[..., 0] / safe, 1.0)
-    uy = np.where(rho > 1e-12, p[..., 1] / safe, 0.0)
-    dr, dz = rho - r, np.abs(p[..., 2]) - h
-    sz = np.where(p[..., 2] >= 0, 1.0, -1.0)
+    x, y, z = p
+    rho = np.hypot(x, y)
+    off_axis = rho > 1e-12
+    safe = np.where(off_axis, rho, 1.0)
+    ux, uy = np.where(off_axis, x / safe, 1.0), np.where(off_axis, y / safe, 0.0)
+    dr, dz = rho - r, np.abs(z) - h
+    sz = np.where(z >= 0, 1.0, -1.0)
     inside = (dr <= 0) & (dz <= 0)
-    # outside: clamp radially and axially (the closest point of the solid is on its surface)
-    rc, zc = np.minimum(rho, r), np.clip(p[..., 2], -h, h)
-    c = np.stack([rc * ux, rc * uy, zc], axis=-1)
-    d = np.linalg.norm(p - c, axis=-1)
-    # inside: the nearer of the side and the cap
-    side = inside & (dr >= dz)
+    side = inside & (dr >= dz)  # inside, nearer the side than a cap
     cap = inside & ~side
-    c[side] = np.stack([(r * ux)[side], (r * uy)[side], p[..., 2][side]], axis=-1)
-    c[cap] = np.stack([p[..., 0][cap], p[..., 1][cap], (sz * h)[cap]], axis=-1)
-    d = np.where(side, dr, np.where(cap, dz, d))
-    # normals: side, cap, or edge (diagonal) region
-    out_side = dr > 0
-    out_cap = dz > 0
-    radial = np.stack([ux, uy, np.zeros_like(ux)], axis=-1)
-    axial = np.stack([np.zeros_like(ux), np.zeros_like(ux), sz], axis=-1)
-    diff = p - c
-    dn = np.linalg.norm(diff, axis=-1, keepdims=True)
-    n = np.where((out_side & out_cap)[..., None], diff / np.where(dn > 1e-12, dn, 1.0),
-                 np.where((out_side | side)[..., None], radial, axial))
-    return c, d, n
+    # outside: clamped radially and axially; inside: onto the nearer of the side and the cap
+    rc = np.where(side, r, np.minimum(rho, r))
+    zc = np.where(cap, sz * h, np.clip(z, -h, h))
+    out_r, out_z = np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+    d = np.where(inside, np.maximum(dr, dz), np.hypot(out_r, out_z))
+    # normal: radial and axial parts (both on the rim)
+    safe_d = np.where(inside, 1.0, d)
+    wr, wz = np.where(inside, side, out_r / safe_d), np.where(inside, cap, out_z / safe_d)
+    return np.stack([rc * ux, rc * uy, zc]), d, np.stack([wr * ux, wr * uy, wz * sz])
 
 
 def _closest_box(p: Array, size: Array) -> tuple[Array, Array, Array]:
-    """Closest points on boxes of half sides ``size``; p (P, N, 3)."""
-    e = size[:, None, :]
+    """Closest points on boxes of half sides ``size`` (P, 3) [m]; p (3, P, N), as ``_closest_capsule``."""
+    e = size.T[:, :, None]
     q = np.abs(p) - e
-    inside = np.all(q <= 0, axis=-1)
+    depth = q.max(axis=0)  # <= 0 inside
     c = np.clip(p, -e, e)
     diff = p - c
-    d = np.linalg.norm(diff, axis=-1)
-    axis = np.argmax(q, axis=-1)
-    face = np.zeros_like(p)
-    np.put_along_axis(face, axis[..., None], 1.0, axis=-1)
-    sign = np.where(p >= 0, 1.0, -1.0)
-    # on the surface (d = 0) the nearest face's normal
-    n = np.where((d > 1e-12)[..., None], diff / np.where(d > 1e-12, d, 1.0)[..., None], face * sign)
+    d = np.sqrt(np.square(diff).sum(axis=0))
+    # the nearest face's normal: on the surface (d = 0) and inside
+    face = (np.argmax(q, axis=0) == np.arange(3)[:, None, None]) * np.where(p >= 0, 1.0, -1.0)
+    n = np.where(d > 1e-12, diff / np.where(d > 1e-12, d, 1.0), face)
+    inside = depth <= 0
     if np.any(inside):
-        c_in = np.where(face > 0, sign * e, p)
-        c = np.where(inside[..., None], c_in, c)
-        d = np.where(inside, np.max(q, axis=-1), d)
-        n = np.where(inside[..., None], face * sign, n)
+        c = np.where(inside & (face != 0), face * e, c)
+        d = np.where(inside, depth, d)
+        n = np.where(inside, face, n)
     return c, d, n
 
 
 _CLOSEST = {"capsule": _closest_capsule, "cylinder": _closest_cylinder, "box": _closest_box}
 
+Vec = tuple[float, float, float]
+
+
+def _capsule1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_capsule`` of one point p = (x, y, z) [m]: closest point, signed distance, normal."""
+    (x, y, z), r, h = p, size[0], size[1]
+    t = min(max(z, -h), h)
+    vz = z - t
+    norm = math.sqrt(x * x + y * y + vz * vz)
+    n = (x / norm, y / norm, vz / norm) if norm > 1e-12 else (1.0, 0.0, 0.0)
+    return (n[0] * r, n[1] * r, n[2] * r + t), norm - r, n
+
+
+def _cylinder1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_cylinder`` of one point p = (x, y, z) [m]."""
+    (x, y, z), r, h = p, size[0], size[1]
+    rho = math.hypot(x, y)
+    ux, uy = (x / rho, y / rho) if rho > 1e-12 else (1.0, 0.0)
+    dr, dz, sz = rho - r, abs(z) - h, 1.0 if z >= 0 else -1.0
+    if dr <= 0 and dz <= 0:  # inside: the nearer of the side and the cap
+        if dr >= dz:
+            return (r * ux, r * uy, z), dr, (ux, uy, 0.0)
+        return (x, y, sz * h), dz, (0.0, 0.0, sz)
+    rc, zc = min(rho, r), min(max(z, -h), h)
+    c = (rc * ux, rc * uy, zc)
+    ex, ey, ez = x - c[0], y - c[1], z - zc
+    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dr > 0 and dz > 0:  # the rim
+        return c, d, (ex / d, ey / d, ez / d)
+    return c, d, (ux, uy, 0.0) if dr > 0 else (0.0, 0.0, sz)
+
+
+def _box1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+    """``_closest_box`` of one point p = (x, y, z) [m]."""
+    q = [abs(v) - e for v, e in zip(p, size)]
+    axis = q.index(max(q))
+    face = [0.0, 0.0, 0.0]
+    face[axis] = 1.0 if p[axis] >= 0 else -1.0
+    if max(q) <= 0:  # inside: the nearest face
+        c = list(p)
+        c[axis] = face[axis] * size[axis]
+        return (c[0], c[1], c[2]), max(q), (face[0], face[1], face[2])
+    c = [min(max(v, -e), e) for v, e in zip(p, size)]
+    diff = [v - w for v, w in zip(p, c)]
+    d = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+    n = [v / d for v in diff] if d > 1e-12 else face
+    return (c[0], c[1], c[2]), d, (n[0], n[1], n[2])
+
+
+_CLOSEST1 = {"capsule": _capsule1, "cylinder": _cylinder1, "box": _box1}
+
+
+def _rotate(R: list[list[float]], v: Any) -> Vec:
+    """R v for a 3x3 R and a 3-vector v as lists (plain floats)."""
+    (a, b, c), (d, e, f), (g, h, i) = R
+    x, y, z = v
+    return a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z
+
+
+def _add(u: Any, v: Any) -> Vec:
+    return u[0] + v[0], u[1] + v[1], u[2] + v[2]
+
+
+def _box_bound(p: list[float], half: list[float]) -> float:
+    """Signed distance [m] of a point p to the box of half sides ``half`` about the origin
+    (plain floats): a lower bound of the distance to anything inside the box."""
+    q = [abs(v) - e for v, e in zip(p, half)]
+    out = math.sqrt(sum(v * v for v in q if v > 0))
+    return out if out > 0 else max(q)
+
 
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
-    """Closest points on triangles (a, b, c) to points p, all (..., 3) (Ericson, Real-Time
-    Collision Detection, 5.1.5), vectorized."""
+    """Closest points on triangles (a, b, c) to points p, all (3, ...) coordinates first
+    (Ericson, Real-Time Collision Detection, 5.1.5), vectorized."""
     ab, ac, ap = b - a, c - a, p - a
 
     def dot(u: Array, v: Array) -> Array:
-        return np.einsum("...i,...i->...", u, v)
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
     d1, d2 = dot(ab, ap), dot(ac, ap)
     bp, cp = p - b, p - c
@@ -132,7 +205,7 @@ def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
     with np.errstate(divide="ignore", invalid="ignore"):
         denom = va + vb + vc
         v, w = vb / denom, vc / denom  # interior
-        out = a + ab * v[..., None] + ac * w[..., None]
+        out = a + ab * v + ac * w
         # edges and vertices, from the least to the most specific region
         t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         e_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
@@ -140,12 +213,12 @@ def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
         e_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
         t_ab = d1 / (d1 - d3)
         e_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(e_bc[..., None], b + (c - b) * t_bc[..., None], out)
-        out = np.where(e_ac[..., None], a + ac * t_ac[..., None], out)
-        out = np.where(e_ab[..., None], a + ab * t_ab[..., None], out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+        out = np.where(e_bc, b + (c - b) * t_bc, out)
+        out = np.where(e_ac, a + ac * t_ac, out)
+        out = np.where(e_ab, a + ab * t_ab, out)
+    out = np.where((d6 >= 0) & (d5 <= d6), c, out)
+    out = np.where((d3 >= 0) & (d4 <= d3), b, out)
+    out = np.where((d1 <= 0) & (d2 <= 0), a, out)
     return np.where(np.isfinite(out), out, a)  # degenerate triangles: a vertex
 
 
@@ -157,6 +230,34 @@ def _mesh_triangles(shapes: list[LinkShape]) -> Array:
         v = s.vertices @ s.placement[:3, :3].T + s.placement[:3, 3]
         tris.append(v[s.faces])
     return np.concatenate(tris) if tris else np.zeros((0, 3, 3))
+
+
+def _pseudo_normals(tris: Array, normals: Array) -> Array:
+    """Per triangle (F, 3, 3) with unit normals (F, 3): (F, 7, 3) the pseudo-normals whose side
+    of a closed mesh a point is on when its closest point lies on the face (0), on the edge
+    opposite vertex 0, 1, 2 (1-3: the sum of the two faces' normals) or on vertex 0, 1, 2 (4-6:
+    the angle-weighted sum of its faces' normals; Baerentzen & Aanaes 2005). Vertices are
+    shared by position (to 1e-9 m)."""
+    F = len(tris)
+    _, vid = np.unique(np.round(tris.reshape(-1, 3) / 1e-9), axis=0, return_inverse=True)
+    vid = vid.reshape(F, 3)
+    out = np.zeros((F, 7, 3))
+    out[:, 0] = normals
+    # corner angles, the vertex sums
+    e1, e2 = np.roll(tris, -1, axis=1) - tris, np.roll(tris, 1, axis=1) - tris
+    cos = np.einsum("fki,fki->fk", e1, e2) / np.maximum(np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2),
+                                                         1e-30)
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    vertex = np.zeros((vid.max() + 1, 3))
+    np.add.at(vertex, vid.ravel(), (angle[:, :, None] * normals[:, None, :]).reshape(-1, 3))
+    out[:, 4:] = vertex[vid]
+    # the edge opposite vertex k joins vertices k+1 and k+2
+    ends = np.sort(np.stack([np.roll(vid, -1, axis=1), np.roll(vid, -2, axis=1)], axis=2), axis=2).reshape(-1, 2)
+    _, eid = np.unique(ends, axis=0, return_inverse=True)
+    edge = np.zeros((eid.max() + 1, 3))
+    np.add.at(edge, eid.ravel(), np.repeat(normals, 3, axis=0))
+    out[:, 1:4] = edge[eid.reshape(F, 3)]
+    return out / np.maximum(np.linalg.norm(out, axis=2, keepdims=True), 1e-30)
 
 
 def _triangle_samples(tris: Array, spacing: float, rng: np.random.Generator) -> tuple[Array, NDArray[np.intp]]:
@@ -192,24 +293,26 @@ def _triangle_grid(tris: Array, spacing: float) -> tuple[Array, NDArray[np.intp]
 
 
 class _LinkMesh:
-    """One link's mesh shapes as a triangle set in the link frame, with coal's BVH of it
-    (exact queries) and a k-d tree of points on the triangles for finding the candidate
-    triangles of many query points at once."""
+    """One link's mesh shapes as a triangle set in the link frame, with coal's BVH of it for
+    exact queries, and points on the triangles (at most one per ``CELL``) with their triangle
+    for the k-d tree of ``_MeshSet``."""
 
-    K = 6  # candidate tree points per query
     CELL = 0.005  # [m] at most one tree point per cell of this size
 
     def __init__(self, link: int, shapes: list[LinkShape], spacing: float = 0.01) -> None:
-        self.link, self.spacing = link, spacing
+        self.link = link
         self.tris = _mesh_triangles(shapes)
         cross = np.cross(self.tris[:, 1] - self.tris[:, 0], self.tris[:, 2] - self.tris[:, 0])
         self.normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-30)
+        self._pseudo = _pseudo_normals(self.tris, self.normals)
         points, tri_of = _triangle_grid(self.tris, spacing)
         points = np.vstack([points, self.tris.mean(axis=1)])
         tri_of = np.concatenate([tri_of, np.arange(len(self.tris))])
         # one point per cell: a dense mesh costs no more to search than a coarse one
         _, first = np.unique(np.floor(points / self.CELL).astype(np.int64), axis=0, return_index=True)
-        self.tree, self.tri_of = cKDTree(points[first]), tri_of[first]
+        self.points, self.tri_of = points[first], tri_of[first]
+        # tree points are within a cell and the grid spacing of any surface point
+        self.slack = spacing + self.CELL
         self.bvh = coal.BVHModelOBBRSS()
         vertices = self.tris.reshape(-1, 3)
         self.bvh.beginModel(len(self.tris), len(vertices))
@@ -218,52 +321,97 @@ class _LinkMesh:
         self.bvh.endModel()
         self._probe, self._request, self._result = coal.Sphere(1e-12), coal.DistanceRequest(), coal.DistanceResult()
         self._origin, self._at = coal.Transform3s(), coal.Transform3s()
-        lo, hi = self.tris.reshape(-1, 3).min(axis=0), self.tris.reshape(-1, 3).max(axis=0)
-        self.centre = (lo + hi) / 2
-        self.radius = float(np.max(np.linalg.norm(self.tris.reshape(-1, 3) - self.centre, axis=1)))
+        self.lo, self.hi = vertices.min(axis=0), vertices.max(axis=0)  # its box in the link frame
+        self.centre = (self.lo + self.hi) / 2
+        self.half = ((self.hi - self.lo) / 2).tolist()
+        self.radius = float(np.max(np.linalg.norm(vertices - self.centre, axis=1)))
 
     def exact(self, local: Array) -> tuple[Array, Array, Array]:
-        """``closest``, exact: coal's distance of each point to the triangles' BVH."""
+        """Closest points (N, 3), signed distances (N,) (< 0 inside) and outward normals (N, 3)
+        of link-frame points (N, 3) [m], exact: coal's distance to the triangles' BVH."""
         c, d, n = np.zeros_like(local), np.zeros(len(local)), np.zeros_like(local)
-        res = self._result
         for k, x in enumerate(local):
-            res.clear()
-            self._at.setTranslation(x)
-            d[k] = coal.distance(self.bvh, self._origin, self._probe, self._at, self._request, res) + 1e-12
-            c[k], tri_normal = res.getNearestPoint1(), self.normals[res.b1]
-            diff = x - c[k]
-            if diff @ tri_normal < 0:
-                d[k] = -d[k]
-            n[k] = diff / d[k] if abs(d[k]) > 1e-9 else tri_normal
+            c[k], d[k], n[k] = self.exact1(x)
         return c, d, n
 
-    def closest(self, local: Array, reach: float = np.inf) -> tuple[Array, Array, Array]:
-        """Closest points, signed distances (< 0 inside) and outward normals of link-frame points
-        (N, 3); points with no tree point within ``reach`` [m] get distance inf."""
+    def exact1(self, x: Array) -> tuple[Array, float, Array]:
+        """``exact`` of one link-frame point x (3,) [m]."""
+        res = self._result
+        res.clear()
+        self._at.setTranslation(x)
+        d = coal.distance(self.bvh, self._origin, self._probe, self._at, self._request, res) + 1e-12
+        c = res.getNearestPoint1()
+        # inside or out: the pseudo-normal of the face, edge or vertex the closest point lies on
+        # (barycentric coordinates in plain floats: a few microseconds less than in NumPy)
+        (ax, ay, az), (bx, by, bz), (ex, ey, ez) = self.tris[res.b1].tolist()
+        cx, cy, cz = c.tolist()
+        u0, u1, u2, w0, w1, w2 = bx - ax, by - ay, bz - az, ex - ax, ey - ay, ez - az
+        p0, p1, p2 = cx - ax, cy - ay, cz - az
+        d00, d01, d11 = u0 * u0 + u1 * u1 + u2 * u2, u0 * w0 + u1 * w1 + u2 * w2, w0 * w0 + w1 * w1 + w2 * w2
+        d20, d21 = p0 * u0 + p1 * u1 + p2 * u2, p0 * w0 + p1 * w1 + p2 * w2
+        den = d00 * d11 - d01 * d01
+        v, w = ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den) if den > 0 else (0.0, 0.0)
+        on_edge = (1.0 - v - w < 1e-6, v < 1e-6, w < 1e-6)  # next to vertex 0, 1, 2's opposite edge
+        region = 0 if not any(on_edge) else (1 + on_edge.index(True) if sum(on_edge) == 1
+                                             else 4 + on_edge.index(False))
+        pseudo = self._pseudo[res.b1, region]
+        diff = x - c
+        if diff @ pseudo < 0:
+            d = -d
+        return c, d, diff / d if abs(d) > 1e-9 else pseudo
+
+
+class _MeshSet:
+    """All link meshes for many points at once: one k-d tree of every mesh's tree points, each
+    mesh's moved ``GAP`` apart along x (a query point in mesh k's link frame, moved alike, finds
+    only its own mesh's points), whose nearest points' triangles are the candidates, all solved
+    in one vectorized pass."""
+
+    K = 6  # candidate tree points per query
+    GAP = 1000.0  # [m]
+
+    def __init__(self, meshes: list[_LinkMesh]) -> None:
+        start = np.cumsum([0] + [len(m.tris) for m in meshes])
+        self.tree = cKDTree(np.vstack([m.points + np.array([k * self.GAP, 0.0, 0.0]) for k, m in enumerate(meshes)]))
+        self.tri_of = np.concatenate([m.tri_of + start[k] for k, m in enumerate(meshes)])
+        tris = np.concatenate([m.tris for m in meshes])
+        # coordinates first for the vectorized closed forms: (vertex, coordinate, triangle), (coordinate, triangle)
+        self.vertices = np.ascontiguousarray(tris.transpose(1, 2, 0))
+        self.normals = np.ascontiguousarray(np.concatenate([m.normals for m in meshes]).T)
+        self.slack = max(m.slack for m in meshes)
+
+    def closest(self, local: Array, mesh: NDArray[np.intp], reach: float) -> tuple[Array, Array, Array]:
+        """Closest points (3, M), signed distances (M,) (< 0 inside) and outward normals (3, M)
+        of link-frame points local (3, M) [m] on meshes ``mesh`` (M,); points with no tree
+        point within ``reach`` + the tree's slack [m] get distance inf (point, normal NaN)."""
+        M = local.shape[1]
+        point, distance, normal = np.full((3, M), np.nan), np.full(M, np.inf), np.full((3, M), np.nan)
+        moved = local.T + np.column_stack([mesh * self.GAP, np.zeros((M, 2))])
         k = min(self.K, self.tree.n)
-        _, idx = self.tree.query(local, k=k, distance_upper_bound=reach)
-        idx = np.asarray(idx).reshape(len(local), k)
-        far = idx[:, 0] == self.tree.n
+        _, idx = self.tree.query(moved, k=k, distance_upper_bound=reach + self.slack)
+        idx = np.asarray(idx).reshape(M, k)
+        near = np.flatnonzero(idx[:, 0] < self.tree.n)
+        idx = idx[near]
         idx = np.where(idx == self.tree.n, idx[:, :1], idx)  # fewer than k within reach: repeat the nearest
-        idx[far] = 0
-        tri = self.tri_of[idx]  # (N, k)
-        t = self.tris[tri]  # (N, k, 3, 3)
-        c = closest_on_triangles(local[:, None, :], t[..., 0, :], t[..., 1, :], t[..., 2, :])
-        diff = local[:, None, :] - c
-        d = np.linalg.norm(diff, axis=2)
-        n_tri = self.normals[tri]
+        tri = self.tri_of[idx]  # (m, k)
+        v = self.vertices[:, :, tri]  # (3 vertices, 3, m, k)
+        x = local[:, near, None]  # (3, m, 1)
+        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, m, k)
+        diff = x - c
+        d = np.sqrt(np.square(diff).sum(axis=0))
+        n_tri = self.normals[:, tri]
         # among equally close candidates (a shared edge or vertex) the most face-on one decides the side
-        facing = np.abs(np.einsum("nki,nki->nk", diff, n_tri)) / np.maximum(d, 1e-12)
+        facing = np.abs((diff * n_tri).sum(axis=0)) / np.maximum(d, 1e-12)
         score = np.where(d <= d.min(axis=1, keepdims=True) + 1e-9, facing, -1.0)
         j = np.argmax(score, axis=1)
-        rows = np.arange(len(local))
-        best_c, best_d, best_diff, best_n = c[rows, j], d[rows, j], diff[rows, j], n_tri[rows, j]
-        inside = np.einsum("ni,ni->n", best_diff, best_n) < 0
-        safe = np.maximum(best_d, 1e-12)[:, None]
-        normal = np.where((best_d > 1e-9)[:, None], np.where(inside[:, None], -best_diff, best_diff) / safe, best_n)
-        distance = np.where(far, np.inf, np.where(inside, -best_d, best_d))
-        return best_c, distance, normal
-
+        rows = np.arange(len(near))
+        best_d, best_diff, best_n = d[rows, j], diff[:, rows, j], n_tri[:, rows, j]
+        inside = (best_diff * best_n).sum(axis=0) < 0
+        point[:, near] = c[:, rows, j]
+        normal[:, near] = np.where(best_d > 1e-9, np.where(inside, -best_diff, best_diff) / np.maximum(best_d, 1e-12),
+                                   best_n)
+        distance[near] = np.where(inside, -best_d, best_d)
+        return point, distance, normal
 
 
 class RobotSurface:
@@ -282,8 +430,12 @@ class RobotSurface:
         mesh_links = sorted({s.link for s in self.shapes if s.kind == "mesh"})
         self.meshes = [_LinkMesh(i, [s for s in self.shapes if s.kind == "mesh" and s.link == i])
                        for i in mesh_links]
+        self._mesh_set = _MeshSet(self.meshes) if self.meshes else None
+        self._mesh_links = np.array([m.link for m in self.meshes], dtype=np.intp)
         self._mesh_centres = np.array([m.centre for m in self.meshes]).reshape(-1, 3)
         self._mesh_radii = np.array([m.radius for m in self.meshes])
+        self._mesh_lo = np.array([m.lo for m in self.meshes]).reshape(-1, 3, 1)
+        self._mesh_hi = np.array([m.hi for m in self.meshes]).reshape(-1, 3, 1)
         self.groups: list[tuple[str, NDArray[np.intp], Array, Array, Array]] = []
         self._bounds: list[Array] = []
         for kind in ("capsule", "cylinder", "box"):
@@ -302,6 +454,28 @@ class RobotSurface:
             else:
                 self._bounds.append(np.hypot(size[:, 0], size[:, 1]) if kind == "cylinder" else size[:, 0] + size[:, 1])
 
+        # every primitive and link mesh in one list, for queries of a few points (hands):
+        # bounding spheres about their origins (a mesh's: about its centre, unrotated) order
+        # them, and the exact distance is taken nearest first until no other can be nearer
+        self._one: list[tuple[str, Vec | _LinkMesh]] = []
+        links, rots, origins = [], [], []
+        for kind, link, R, t, size in self.groups:
+            self._one += [(kind, (float(a), float(b), float(c))) for a, b, c in size]
+            links.append(link)
+            rots.append(R)
+            origins.append(t)
+        self._one += [("mesh", m) for m in self.meshes]
+        links.append(np.array([m.link for m in self.meshes], dtype=np.intp))
+        rots.append(np.tile(np.eye(3), (len(self.meshes), 1, 1)))
+        origins.append(self._mesh_centres)
+        self._one_link = np.concatenate(links)
+        self._one_R, self._one_t = np.concatenate(rots).reshape(-1, 3, 3), np.concatenate(origins).reshape(-1, 3)
+        self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
+        self._one_link_list, self._one_R_list, self._one_t_list = (self._one_link.tolist(), self._one_R.tolist(),
+                                                                   self._one_t.tolist())
+
+    FEW = 8  # exact queries of at most this many points take the nearest-first path
+
     def primitive_poses(self, rotations: Array, positions: Array) -> list[tuple[Array, Array]]:
         """Base-frame poses (R (P,3,3), t (P,3)) of each group's primitives from link frames."""
         out = []
@@ -319,61 +493,74 @@ class RobotSurface:
             points: (N, 3) base-frame query points [m].
             placements: link frames (R (n+1,3,3), p (n+1,3)) if already computed.
             reach: if given [m], only distances below it are needed: primitives and points
-                farther (by bounding spheres) are skipped; skipped points get distance inf,
+                farther (by bounding spheres and boxes) are skipped; skipped points get distance inf,
                 link -1, point NaN; results below ``reach`` are exact.
         """
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         N = len(pts)
+        if reach is None and 0 < N <= self.FEW and len(self._one):
+            return self._query_few(pts, rotations, positions)
         best_d = np.full(N, np.inf)
         best_c = np.full((N, 3), np.nan)
         best_n = np.zeros((N, 3))
         best_l = np.full(N, -1, dtype=np.intp)
-        poses = self.primitive_poses(rotations, positions)
-        subsets: list[tuple[NDArray[np.intp], NDArray[np.intp]]] = []
-        if reach is None:
-            subsets = [(np.arange(len(g[1])), np.arange(N)) for g in self.groups]
-        else:
-            near = np.zeros(N, dtype=bool)
-            masks = []
-            for (_, t), bound in zip(poses, self._bounds):
-                lower = np.linalg.norm(pts[:, None, :] - t[None, :, :], axis=2) - bound  # (N, P) lower bounds
-                m = lower < reach
-                masks.append(m)
-                near |= m.any(axis=1)
-            idx = np.flatnonzero(near)
-            subsets = [(np.flatnonzero(m[idx].any(axis=0)), idx) for m in masks]
-        for (kind, link, _, _, size), (R_all, t_all), (prims, idx) in zip(self.groups, poses, subsets):
-            if len(prims) == 0 or len(idx) == 0:
-                continue
-            R, t, sz, p = R_all[prims], t_all[prims], size[prims], pts[idx]
-            local = np.einsum("pji,pnj->pni", R, p[None, :, :] - t[:, None, :])  # R^T (x - t)
-            c, d, n = _CLOSEST[kind](local, sz)
+        pts_T = np.ascontiguousarray(pts.T)  # (3, N)
+        for (kind, link, _, _, size), (R, t), bound in zip(self.groups, self.primitive_poses(rotations, positions),
+                                                          self._bounds):
+            RT = R.transpose(0, 2, 1)
+            local = RT @ pts_T - RT @ t[:, :, None]  # (P, 3, N): R^T (x - t)
+            if reach is not None:  # what the bounding spheres leave within reach
+                m = np.sqrt(np.square(local).sum(axis=1)) < reach + bound[:, None]
+                prims, idx = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+                if len(prims) == 0 or len(idx) == 0:
+                    continue
+                local, R, t, size, link = local[prims][:, :, idx], R[prims], t[prims], size[prims], link[prims]
+            else:
+                idx = np.arange(N)
+            c, d, n = _CLOSEST[kind](local.transpose(1, 0, 2), size)
             k = np.argmin(d, axis=0)
             cols = np.arange(len(idx))
             dk = d[k, cols]
             better = dk < best_d[idx]
-            if np.any(better):
-                kb, rows, sel = k[better], idx[better], cols[better]
-                best_d[rows] = dk[better]
-                best_c[rows] = np.einsum("nij,nj->ni", R[kb], c[kb, sel]) + t[kb]
-                best_n[rows] = np.einsum("nij,nj->ni", R[kb], n[kb, sel])
-                best_l[rows] = link[prims][kb]
+            kb, rows, sel = k[better], idx[better], cols[better]
+            best_d[rows] = dk[better]
+            best_c[rows] = (R[kb] @ c[:, kb, sel].T[:, :, None])[:, :, 0] + t[kb]
+            best_n[rows] = (R[kb] @ n[:, kb, sel].T[:, :, None])[:, :, 0]
+            best_l[rows] = link[kb]
         if not self.meshes or N == 0:
             return SurfaceQuery(best_c, best_d, best_l, best_n)
-        links = np.array([m.link for m in self.meshes])
-        centres = np.einsum("mij,mj->mi", rotations[links], self._mesh_centres) + positions[links]
-        lowers = np.linalg.norm(pts[None, :, :] - centres[:, None, :], axis=2) - self._mesh_radii[:, None]
+        links = self._mesh_links
+        RT = rotations[links].transpose(0, 2, 1)
+        local = RT @ pts_T - RT @ positions[links][:, :, None]  # (M, 3, N) in each mesh's link frame
+        # signed distances to the meshes' boxes in their link frames: lower bounds (inside too)
+        out = np.maximum(self._mesh_lo - local, local - self._mesh_hi)
+        lowers = np.sqrt(np.square(np.maximum(out, 0.0)).sum(axis=1)) + np.minimum(out.max(axis=1), 0.0)
+        if reach is not None:
+            assert self._mesh_set is not None
+            # every (mesh, point) pair that can do better than the primitives, at once
+            ks, rows = np.nonzero(lowers < np.minimum(best_d, reach))
+            x = np.ascontiguousarray(local[ks, :, rows].T)  # (3, pairs)
+            c, d, n = self._mesh_set.closest(x, ks, reach)
+            # the best pair of each point: nearest first, then the first of each point
+            order = np.lexsort((d, rows))
+            first = order[np.flatnonzero(np.diff(rows[order], prepend=-1))]
+            first = first[d[first] < best_d[rows[first]]]
+            k, r = ks[first], rows[first]
+            R = rotations[links][k]
+            best_d[r] = d[first]
+            best_c[r] = (R @ c[:, first].T[:, :, None])[:, :, 0] + positions[links][k]
+            best_n[r] = (R @ n[:, first].T[:, :, None])[:, :, 0]
+            best_l[r] = links[k]
+            return SurfaceQuery(best_c, best_d, best_l, best_n)
         for k in np.argsort(lowers.min(axis=1)):  # nearest first: the farther ones are culled more
             mesh, lower = self.meshes[k], lowers[k]
             RL, pL = rotations[mesh.link], positions[mesh.link]
-            # a point can only do better if its distance to the bounding sphere is below its best
-            sel = np.flatnonzero((lower < best_d) & ((lower < reach) if reach is not None else True))
+            # a point can only do better if its distance to the box is below its best
+            sel = np.flatnonzero(lower < best_d)
             if len(sel) == 0:
                 continue
-            local = (pts[sel] - pL) @ RL
-            # tree points are within a cell (and the grid spacing) of any surface point: a looser bound
-            c, d, n = mesh.exact(local) if reach is None else mesh.closest(local, reach + mesh.spacing + mesh.CELL)
+            c, d, n = mesh.exact(local[k, :, sel])
             better = d < best_d[sel]
             rows = sel[better]
             best_d[rows] = d[better]
@@ -381,6 +568,51 @@ class RobotSurface:
             best_n[rows] = n[better] @ RL.T
             best_l[rows] = mesh.link
         return SurfaceQuery(best_c, best_d, best_l, best_n)
+
+    def _query_few(self, pts: Array, rotations: Array, positions: Array) -> SurfaceQuery:
+        """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
+        nearest first by bounding sphere (and a mesh's box), until the next one's bound exceeds
+        the best distance."""
+        # the points in every link frame, then offset from every primitive's origin in its link's
+        in_link = ((pts[:, None, :] - positions)[:, :, None, :] @ rotations)[:, :, 0]  # (N, L, 3)
+        diff = in_link[:, self._one_link] - self._one_t  # (N, P, 3)
+        lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
+        local = (diff[:, :, None, :] @ self._one_R)[:, :, 0]  # in each primitive's frame
+        local_list = local.tolist()
+        found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
+        for i, low in enumerate(lower.tolist()):
+            best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
+            heap = [(b, j, False) for j, b in enumerate(low)]  # (lower bound, primitive, bound refined)
+            heapq.heapify(heap)
+            while heap:
+                bound, j, refined = heapq.heappop(heap)
+                if bound >= best[2]:
+                    break
+                kind, shape = self._one[j]
+                hit: tuple[Any, float, Any]
+                if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
+                    if not refined:  # its box about its centre, tighter on long links: solved in its turn
+                        box = _box_bound(local_list[i][j], shape.half)
+                        if box > bound:
+                            heapq.heappush(heap, (box, j, True))
+                            continue
+                    c, d, n = shape.exact1(local[i, j] + shape.centre)
+                    hit = ((c - shape.centre).tolist(), d, n.tolist())
+                else:
+                    hit = _CLOSEST1[kind](local_list[i][j], shape)
+                if hit[1] < best[2]:
+                    best = (j, hit[0], hit[1], hit[2])
+            found.append(best)
+        # the winners back to the base frame in plain floats (cheaper than NumPy for a few points)
+        Rl, pl = rotations.tolist(), positions.tolist()
+        point, normal = [], []
+        for j, c, _, n in found:
+            link, R, t = self._one_link_list[j], Rl[self._one_link_list[j]], self._one_t_list[j]
+            Rp = self._one_R_list[j]
+            point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), pl[link]))
+            normal.append(_rotate(R, _rotate(Rp, n)))
+        return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
+                            self._one_link[[f[0] for f in found]], np.array(normal))
 
     def distance(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> Array:
         """Signed distance [m] (N,) of base-frame points to the robot surface."""
