@@ -303,6 +303,7 @@ class ModelState:
         # acceleration gives M dq + g
         self.momentum = pin.rnea(m, d, q, robot._zeros, dq) - self.gravity
         self._M: Array | None = None
+        self._placements: tuple[Array, Array] | None = None
         self._frames: dict[int, tuple[Array, Array]] = {}
         self._jacobians: dict[int, Array] = {}
 
@@ -344,14 +345,23 @@ class ModelState:
         return out
 
     @property
+    def placements(self) -> tuple[Array, Array]:
+        """Every link frame at once: rotations (n+1, 3, 3) and origins (n+1, 3) [m], base first."""
+        if self._placements is None:
+            self._kinematics()
+            T = np.array([M.homogeneous for M in self.robot.data.oMi])
+            self._placements = (T[:, :3, :3], T[:, :3, 3])
+        return self._placements
+
+    @property
     def rotations(self) -> Array:
         """(n+1, 3, 3) link rotations, base first."""
-        return np.array([self.frame(j)[0] for j in range(self.robot.n + 1)])
+        return self.placements[0]
 
     @property
     def positions(self) -> Array:
         """(n+1, 3) link origins [m], base first."""
-        return np.array([self.frame(j)[1] for j in range(self.robot.n + 1)])
+        return self.placements[1]
 
     @property
     def jacobians(self) -> Array:

@@ -597,7 +597,7 @@ class VirtualForceSensor:
             found = self.perception.process(state.q, depth, hands)
             source = "camera"
         elif hands is not None and self.localizer is not None:
-            found = self.localizer.locate(state.q, hands, (state.rotations, state.positions))
+            found = self.localizer.locate(state.q, hands, state.placements)
         if found is not None:
             self._seen = [_Point(c.link, state.to_local(c.link, c.point), source) for c in found]
 
