@@ -50,6 +50,8 @@ def tracked_hands(hands: Any) -> Array:
         arr = arr.reshape(-1, 3)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"hand positions must have shape (k, 3) [m], got {arr.shape}")
+    if np.isfinite(arr).all():  # every hand tracked: the common case, checked in one pass
+        return arr
     if np.isinf(arr).any():
         raise InputError(f"hand positions rows {np.flatnonzero(np.isinf(arr).any(axis=1)).tolist()} "
                          "are infinite")
