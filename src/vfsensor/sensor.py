@@ -173,9 +173,11 @@ class VirtualForceSensor:
         self.localizer: ContactLocalizer | None = None
         self.fallback: ResidualLocalizer | None = None  # built below, once the noise level is known
         if locate:
+            from vfsensor.perception.humans import tracked_hands
             from vfsensor.perception.localization import ContactLocalizer
 
             self.localizer = ContactLocalizer(self.robot, max_distance)
+            self._tracked_hands = tracked_hands
         self.camera = camera
         self.perception: Any = None
         if camera is not None:
@@ -473,9 +475,7 @@ class VirtualForceSensor:
         if hands is not None:
             if self.localizer is None:
                 raise InputError("hand positions were given but the sensor was built with locate=False")
-            from vfsensor.perception.humans import tracked_hands
-
-            hands = tracked_hands(hands)
+            hands = self._tracked_hands(hands)
         return depth, hands
 
     def _points(self, state: ModelState, residual: Array, detection: Detection) -> list[_Point]:
@@ -587,7 +587,7 @@ class VirtualForceSensor:
         self._locating = True
         found = self.fallback.update(state, residual, detection.link)
         self.explained = all(c.explained for c in found) if found else False
-        self._seen = [_Point(c.link, state.to_local(c.link, c.point), "residual", c.spread) for c in found]
+        self._seen = [_Point(c.link, _to_local(state, c.link, c.point), "residual", c.spread) for c in found]
 
     def _look(self, state: ModelState, depth: Any, hands: Any) -> None:
         """Refresh the located contacts from a new camera frame or tracker reading."""
@@ -597,9 +597,9 @@ class VirtualForceSensor:
             found = self.perception.process(state.q, depth, hands)
             source = "camera"
         elif hands is not None and self.localizer is not None:
-            found = self.localizer.locate(state.q, hands, state.placements)
+            found = self.localizer.nearest(hands, state.placements)
         if found is not None:
-            self._seen = [_Point(c.link, state.to_local(c.link, c.point), source) for c in found]
+            self._seen = [_Point(c.link, _to_local(state, c.link, c.point), source) for c in found]
 
 
 def _array(value: Any, name: str, n: int) -> Array:
@@ -608,6 +608,12 @@ def _array(value: Any, name: str, n: int) -> Array:
     if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
         return value
     return vector(value, n, name, finite=False)
+
+
+def _to_local(state: ModelState, link: int, point: Array) -> Array:
+    """A checked base-frame point [m] in the frame of link ``link`` (a valid index)."""
+    R, o = state.frame(link)
+    return R.T @ (point - o)
 
 
 def _eigenvalues(S: Array) -> Array:

@@ -88,12 +88,15 @@ class ContactLocalizer:
             in the order of ``hands``.
         """
         q = self.robot.check_q(q)
-        h = check_hands(hands)
-        if len(h) == 0:
+        return self.nearest(check_hands(hands), placements or self.robot.link_placements(q))
+
+    def nearest(self, hands: Array, placements: tuple[Array, Array]) -> list[LocatedContact]:
+        """``locate`` for checked inputs: finite (k, 3) hands [m] and the link frames."""
+        if len(hands) == 0:
             return []
-        res = self.surface.query(q, h, placements)
-        return [LocatedContact(int(res.link[i]), res.point[i].copy(), float(res.distance[i]), h[i].copy())
-                for i in range(len(h)) if res.distance[i] <= self.max_distance and res.link[i] >= 1]
+        res = self.surface.query(None, hands, placements)
+        return [LocatedContact(int(res.link[i]), res.point[i].copy(), float(res.distance[i]), hands[i].copy())
+                for i in range(len(hands)) if res.distance[i] <= self.max_distance and res.link[i] >= 1]
 
 
 class Algorithm1Localizer:
