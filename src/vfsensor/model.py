@@ -349,7 +349,9 @@ class ModelState:
         """Every link frame at once: rotations (n+1, 3, 3) and origins (n+1, 3) [m], base first."""
         if self._placements is None:
             self._kinematics()
-            T = np.array([M.homogeneous for M in self.robot.data.oMi])
+            oMi, T = self.robot.data.oMi, np.empty((self.robot.n + 1, 4, 4))
+            for j in range(len(T)):  # indexing Pinocchio's vector beats iterating it
+                T[j] = oMi[j].homogeneous
             self._placements = (T[:, :3, :3], T[:, :3, 3])
         return self._placements
 
