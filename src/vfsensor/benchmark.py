@@ -24,7 +24,6 @@ its closest surface point against one primitive's (LWR) or one mesh's (Panda) di
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import tempfile
@@ -148,6 +147,12 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     return out
 
 
+# the command line in a child that prints its own peak resident memory [MB] last (a child's
+# RUSAGE_CHILDREN figure would count the pages it shared with this process before exec)
+_PEAK = ("import resource, sys\nfrom vfsensor.cli import main\ncode = main(sys.argv[1:])\n"
+         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\nsys.exit(code)")
+
+
 def offline_figures(minutes: float = 10.0) -> dict[str, Any]:
     """Samples per second and peak memory [MB] of ``vfsensor residual`` and ``estimate``
     (one known contact) over a log of ``minutes`` of 1 kHz signals (written first)."""
@@ -172,16 +177,18 @@ def offline_figures(minutes: float = 10.0) -> dict[str, Any]:
         t, q, dq, _ = motion(robot, 1)
         point = robot.update(q[0], dq[0]).to_world(5, points[len(points) // 2])
         contact = "5:" + ",".join(repr(float(v)) for v in point)
+        peaks = []
         for command, extra in (("residual", []), ("estimate", ["--contact", contact])):
             result = Path(folder) / f"{command}.csv"
             t0 = time.perf_counter()
-            done = subprocess.run([sys.executable, "-m", "vfsensor", command, str(log), "--out", str(result),
-                                   *extra], capture_output=True, text=True)
+            done = subprocess.run([sys.executable, "-c", _PEAK, command, str(log), "--out", str(result), *extra],
+                                  capture_output=True, text=True)
             elapsed = time.perf_counter() - t0
             if done.returncode != 0:
                 raise InputError(f"benchmark {command} failed: {done.stderr.strip()}")
             out[f"offline_{command}_samples_per_s"] = samples / elapsed
-        out["offline_peak_mb"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            peaks.append(float(done.stdout.split()[-1]))
+        out["offline_peak_mb"] = max(peaks)
     out["offline_samples_per_s"] = out["offline_residual_samples_per_s"]
     return out
 
