@@ -351,8 +351,10 @@ class ForceEstimator:
         """The estimate for contacts already checked (``ContactPoint`` with an int link in
         1..n and a finite (3,) float point) and a finite (n,) residual r [Nm]."""
         full = self.full_wrench
-        blocks = [_jacobian_t(state, c.link, c.point, full) for c in contacts]
-        A = blocks[0] if len(blocks) == 1 else np.hstack(blocks)  # (n, m)
+        if len(contacts) == 1:
+            A = _jacobian_t(state, contacts[0].link, contacts[0].point, full)  # (n, m)
+        else:
+            A = np.hstack([_jacobian_t(state, c.link, c.point, full) for c in contacts])
         n, m = A.shape
         if self.weight is not None:
             A = A * self.weight[:, None]
@@ -365,15 +367,19 @@ class ForceEstimator:
         U, s, Vt, info = self._svd(A, compute_uv=1, full_matrices=int(m > n))
         if info != 0:
             U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
-        s_max = float(s[0]) if s.size else 0.0
+        values = s.tolist()  # a few floats: cheaper in Python than as NumPy scalars
+        s_max, s_min = (values[0], values[-1]) if values else (0.0, 0.0)
         tolerance = self.rule.rank_tolerance * s_max
-        rank = m if s[-1] > tolerance and s.size == m else int(np.count_nonzero(s > tolerance)) if s_max > 0 else 0
-        lam = self.lam if self.lam is not None else self.rule.damping(float(s[rank - 1])) if rank else 0.0
-        s_kept = s[:rank]
+        if s_min > tolerance and len(values) == m:
+            rank = m
+        else:
+            rank = sum(v > tolerance for v in values) if s_max > 0 else 0
+        lam = self.lam if self.lam is not None else self.rule.damping(values[rank - 1]) if rank else 0.0
+        s_kept = s[:rank] if rank < len(values) else s
         inv = s_kept / (s_kept * s_kept + lam * lam)
         w_r = r if self.weight is None else r * self.weight
         x = (inv * (w_r @ U[:, :rank])) @ Vt[:rank]
-        condition = s_max / float(s[-1]) if rank == m and s[-1] > 0 else np.inf
+        condition = s_max / s_min if rank == m and s_min > 0 else np.inf
         per = x.reshape(-1, 6 if full else 3)
         return ForceEstimate(per[:, :3], per[:, 3:] if full else None, rank, condition, lam,
                              (U[:, :rank], inv, Vt, self.weight, self.var))
