@@ -87,6 +87,16 @@ class LinkForce(PointForce):
         return {f"f1_{a}": float(v) for a, v in zip("xyz", f)} | {f"f1_p{a}": float(v) for a, v in zip("xyz", p)}
 
 
+_MODELS: dict[str, RobotModel] = {}
+
+
+def _model(name: str) -> RobotModel:
+    """One true model per arm for the whole run (its surface samples are built once)."""
+    if name not in _MODELS:
+        _MODELS[name] = RobotModel(name)
+    return _MODELS[name]
+
+
 def _trajectory(robot: RobotModel, q0: Array, moving: bool, amplitude: float = MOTION_AMPLITUDE) -> Any:
     phase = np.arange(robot.n) * 0.7
     return (sinusoids(q0, amplitude, MOTION_FREQUENCY * (1 + 0.1 * np.arange(robot.n)), phase)
@@ -136,7 +146,7 @@ def _observe(rec: Any, model: RobotModel, gain: float = 50.0) -> tuple[Array, Ar
 def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, localizer: dict,
              duration: float) -> dict[str, Any]:
     """One push: localization and force at the end of it, and the localizer's call times."""
-    true_model = RobotModel(robot_name)
+    true_model = _model(robot_name)
     model = true_model.perturbed(seed) if noise else true_model
     rng = np.random.default_rng(seed)
     q0, point, _, force = _case(true_model, link, rng, moving)
@@ -207,7 +217,7 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
     noise-aware vs damped estimates, RMS error over the ticks with 0.9 mm <= s_min < 5 mm
     (the range of the issue) in % of |F|; also with MuJoCo's exact external torque in place
     of the residual (what the estimator alone does)."""
-    true_model = RobotModel(robot_name)
+    true_model = _model(robot_name)
     methods = ("map", "damped", "map_exact_torque")
     errors: dict[str, list[float]] = {m: [] for m in methods}
     s_min, est_times = [], []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -98,26 +99,39 @@ def surface_points(robot: RobotModel, q: Any, link: int, count: int, rng: np.ran
     raise InputError(f"could not find {count} surface points of link {link} within {radius} m of {near}")
 
 
+_MESH_CACHE: weakref.WeakKeyDictionary[RobotModel, dict[Any, Any]] = weakref.WeakKeyDictionary()
+MESH_BATCH = 16  # candidates tested for lying inside other links at a time
+
+
 def _mesh_points(robot: RobotModel, q: Any, link: int, count: int, rng: np.random.Generator,
                  near: Any, radius: float) -> tuple[Array, Array]:
     """``surface_points`` on a link with meshes: drawn from its area-uniform surface samples
-    (2 mm apart), those inside another link's shapes at q left out."""
+    (2 mm apart), those inside another link's shapes at q left out. The samples and the
+    other links' surface are built once per robot; only the candidates drawn are tested."""
     from vfsensor.perception.surface import RobotSurface, surface_samples
 
-    local, local_normals = surface_samples(robot, 0.002)[link]
+    cache = _MESH_CACHE.setdefault(robot, {})
+    if "samples" not in cache:
+        cache["samples"] = surface_samples(robot, 0.002)
+    local, local_normals = cache["samples"][link]
     R, p = robot.link_placements(q)
     points, normals = local @ R[link].T + p[link], local_normals @ R[link].T
-    keep = np.ones(len(points), bool)
+    candidates = np.arange(len(points))
     if near is not None:
-        keep &= np.linalg.norm(points - np.asarray(near, float), axis=1) <= radius
+        candidates = candidates[np.linalg.norm(points - np.asarray(near, float), axis=1) <= radius]
     others = [i for i in range(robot.n + 1) if i != link and any(s.link == i for s in robot.shapes)]
-    if others and keep.any():
-        inside = RobotSurface(robot, links=others).query(q, points[keep], (R, p)).distance < 1e-3
-        keep[np.flatnonzero(keep)[inside]] = False
-    if keep.sum() < count:
-        raise InputError(f"could not find {count} surface points of link {link} within {radius} m of {near}")
-    chosen = rng.choice(np.flatnonzero(keep), size=count, replace=False)
-    return points[chosen], normals[chosen]
+    if others and link not in cache:
+        cache[link] = RobotSurface(robot, links=others)
+    order = rng.permutation(candidates)
+    chosen: list[int] = []
+    for k in range(0, len(order), MESH_BATCH):
+        batch = order[k: k + MESH_BATCH]
+        if others:  # within 1 mm of (or inside) another link: not on the outer surface
+            batch = batch[cache[link].query(q, points[batch], (R, p), reach=0.01).distance >= 1e-3]
+        chosen += batch[: count - len(chosen)].tolist()
+        if len(chosen) == count:
+            return points[chosen], normals[chosen]
+    raise InputError(f"could not find {count} surface points of link {link} within {radius} m of {near}")
 
 
 def _area(s: LinkShape) -> float:
