@@ -17,8 +17,9 @@ F^ from ``estimate_forces`` with the true point at every tick, noise-aware (``"m
 paper's damped least squares (``"damped"``); RMS error over the push in % of |F|, and the
 smallest singular value of J^T seen.
 
-Time per call of ``ResidualLocalizer.update`` (every call; and the calls that add a tick of
-evidence) and per ``estimate_forces``: median and p99.
+Time per call of ``ResidualLocalizer.update`` (every call: median, p99, max; the calls that
+add a tick of evidence; a contact's first call) and per ``estimate_forces``; the most work
+units (candidates scored at a tick) of one call; the first call's answer (error, spread).
 """
 
 from __future__ import annotations
@@ -161,21 +162,26 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     loc.reset()
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}
-    times, tick_times, first_times, found = [], [], [], []
+    times, tick_times, first_times, units, found = [], [], [], [], []
     for k in range(len(t)):
         det = detector.update(t[k], r[k])
         if t[k] < PUSH_START + RAMP or not det.contact or det.link is None:
             continue
-        adds = loc._calls % loc.stride == 0
+        first, adds, before = loc._calls == 0, loc._calls % loc.stride == 0, loc.evaluations
         t0 = time.perf_counter()
         found = loc.update(states[k], r[k] - detector.bias, det.link)
         dt = time.perf_counter() - t0
-        if loc._count == 1 and adds:
-            first_times.append(dt)  # the contact's first call: the whole search at once
-        else:
-            times.append(dt)
-            if adds:
-                tick_times.append(dt)
+        times.append(dt)
+        units.append(loc.evaluations - before)
+        if adds:
+            tick_times.append(dt)
+        if first:  # the contact's first call: a provisional answer, the search goes on
+            first_times.append(dt)
+            truth = np.array([rec.array(f"f1_p{a}")[k] for a in "xyz"])
+            out["first_answer"] = bool(found)
+            if found:
+                err = float(np.linalg.norm(found[0].point - truth))
+                out["first_error"], out["first_within_spread"] = err, bool(err <= found[0].spread + loc.fine_spacing)
         out["isolated"] = det.link
     if not found:
         return out | {"detected": False}
@@ -189,7 +195,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
                   "force_error": float(np.linalg.norm(best.force - truth_force) / np.linalg.norm(truth_force)),
                   "sum_force_error": float(np.linalg.norm(total - truth_force) / np.linalg.norm(truth_force)),
                   "within_spread": bool(error <= best.spread + loc.fine_spacing),
-                  "times": times, "tick_times": tick_times, "first_times": first_times}
+                  "times": times, "tick_times": tick_times, "first_times": first_times, "units": max(units)}
 
 
 def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tuple[Array, Array, Array]:
@@ -285,16 +291,24 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     times = [t for c in cases for t in c.get("times", [])]
     ticks = [t for c in cases for t in c.get("tick_times", [])]
     firsts = [t for c in cases for t in c.get("first_times", [])]
+    table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99)),
+                               1e6 * float(np.max(times))]
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
-    table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99))]
     table["time_evidence_tick_us"] = [1e6 * float(np.median(ticks)), 1e6 * float(np.percentile(ticks, 99))]
+    table["units_per_call_max"] = max(c.get("units", 0) for c in cases)
+    answered = [c for c in cases if "first_error" in c]
+    errors = [c["first_error"] for c in answered]
+    table["first_call"] = {"answered": float(np.mean([c.get("first_answer", False) for c in cases if "isolated" in c])),
+                           "error_mm": 1e3 * float(np.median(errors)) if answered else None,
+                           "within_spread": float(np.mean([c["first_within_spread"] for c in answered]))
+                           if answered else None}
     return table
 
 
 def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
     lines = []
     for name, group in table.items():
-        if not isinstance(group, dict):
+        if not isinstance(group, dict) or "links" not in group:
             continue
         coverage = group["coverage_unpinned"]
         lines.append(f"{name}: (missed {group['missed']}; truth within spread where not pinned (> 2 cm): "
@@ -304,11 +318,15 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
             lines.append(f"  {link:>4} {row['cases']:>2}  {row['error_mm'][0]:8.1f} {row['error_mm'][1]:8.1f}"
                          f"       {row['force_pct'][0]:7.1f} {row['force_pct'][1]:7.1f}      {row['spread_mm']:7.1f}"
                          f"     {row['within_spread']:.2f}       {row['link_right']:.2f}")
-    lines.append(f"localizer update: median {table['time_update_us'][0]:.0f} us, "
-                 f"p99 {table['time_update_us'][1]:.0f} us;"
+    t, f1 = table["time_update_us"], table["time_first_call_us"]
+    lines.append(f"localizer update, every call: median {t[0]:.0f} us, p99 {t[1]:.0f} us, max {t[2]:.0f} us;"
                  f" calls adding a tick: median {table['time_evidence_tick_us'][0]:.0f} us, "
-                 f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call (whole search): "
-                 f"median {table['time_first_call_us'][0]:.0f} us, max {table['time_first_call_us'][1]:.0f} us")
+                 f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call: "
+                 f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} units a call")
+    fc = table["first_call"]
+    if fc["error_mm"] is not None:
+        lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
+                     f"{fc['error_mm']:.1f} mm, truth within the spread in {100 * fc['within_spread']:.0f} %")
     for noise, f in forces.items():
         if not f["rms_error_pct_map"]:
             lines.append(f"force near singular configurations, {noise}: no case on this arm")

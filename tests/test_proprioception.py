@@ -36,7 +36,7 @@ def random_q(robot: RobotModel, rng: np.random.Generator) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def localizer(lwr4: RobotModel) -> ResidualLocalizer:
-    return ResidualLocalizer(lwr4, residual_std=0.01)
+    return ResidualLocalizer(lwr4, residual_std=0.01, budget=None)
 
 
 def test_surface_samples_lie_on_the_outer_surface_with_outward_normals(lwr4: RobotModel) -> None:
@@ -90,7 +90,7 @@ def test_friction_cone_picks_the_entry_point_not_the_exit(lwr4: RobotModel, loca
 
 
 def test_motion_pins_a_contact_one_tick_cannot(lwr4: RobotModel) -> None:
-    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1)
+    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
     rng = np.random.default_rng(4)
     first_errors, first_spreads, last_errors, covered = [], [], [], []
     for _ in range(4):
@@ -115,9 +115,42 @@ def test_motion_pins_a_contact_one_tick_cannot(lwr4: RobotModel) -> None:
     assert np.mean(covered) >= 0.9
 
 
+def test_no_call_does_more_than_its_budget_and_the_first_answers(lwr4: RobotModel) -> None:
+    """Real time (1 kHz, a tick of evidence every 20 calls): the work of every call, counted
+    in candidates scored at a tick, stays within the budget, the first call of a contact
+    included (it answers at once, provisionally); the search spread over the calls still
+    pins a link-4 contact over the motion."""
+    localizer = ResidualLocalizer(lwr4, residual_std=0.01)
+    assert localizer.budget is not None and localizer.stride == 20
+    rng = np.random.default_rng(5)
+    work, first_covered, last_errors, last_covered = [], [], [], []
+    for _ in range(3):
+        q0 = random_q(lwr4, rng)
+        point, normal = surface_points(lwr4, q0, 4, 1, rng)
+        R0, p0 = lwr4.link_placements(q0)
+        local, local_force = R0[4].T @ (point[0] - p0[4]), R0[4].T @ push(normal[0], rng)
+        localizer.reset()
+        for k in range(24 * 20):
+            q = q0 + 0.3 * np.sin(0.15 * k / 20 + np.arange(7))
+            R, p = lwr4.link_placements(q)
+            truth = R[4] @ local + p[4]
+            before = localizer.evaluations
+            found = localizer.update(lwr4.update(q, np.zeros(7)), fd_torque(lwr4, q, 4, truth, R[4] @ local_force), 4)
+            work.append(localizer.evaluations - before)
+            if k == 0:
+                assert len(found) == 1  # an answer at once...
+                first_covered.append(np.linalg.norm(found[0].point - truth) <= found[0].spread + SPACING)
+                assert not localizer._idle  # ...while the search goes on over the next calls
+        last_errors.append(np.linalg.norm(found[0].point - truth))
+        last_covered.append(last_errors[-1] <= found[0].spread + SPACING)
+    assert max(work) <= localizer.budget and max(work) > localizer.budget / 4
+    assert all(first_covered)  # the provisional spread is honest too
+    assert np.median(last_errors) < 5e-3 and all(last_covered)
+
+
 def test_noisy_residual_localized_within_the_spread(lwr4: RobotModel) -> None:
     std = 0.05
-    localizer = ResidualLocalizer(lwr4, residual_std=std, stride=1)
+    localizer = ResidualLocalizer(lwr4, residual_std=std, stride=1, budget=None)
     rng = np.random.default_rng(8)
     errors, covered = [], []
     for link in (5, 6, 7):
@@ -138,8 +171,8 @@ def test_noisy_residual_localized_within_the_spread(lwr4: RobotModel) -> None:
 
 @pytest.mark.slow
 def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel) -> None:
-    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1)
-    single = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, max_contacts=1)
+    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
+    single = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, max_contacts=1, budget=None)
     rng = np.random.default_rng(2)
     q0 = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1])
     p7, n7 = surface_points(lwr4, q0, 7, 1, rng)
@@ -172,6 +205,8 @@ def test_bad_input_raises_vfsensor_errors(lwr4: RobotModel, localizer: ResidualL
         ResidualLocalizer(lwr4, max_contacts=3)
     with pytest.raises(InputError, match="window"):
         ResidualLocalizer(lwr4, window=0)
+    with pytest.raises(InputError, match="budget"):
+        ResidualLocalizer(lwr4, budget=10)
     state = lwr4.update(np.zeros(7), np.zeros(7))
     with pytest.raises(InputError, match="shape"):
         localizer.update(state, np.zeros(6), 4)

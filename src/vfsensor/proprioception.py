@@ -26,14 +26,19 @@ candidates plus the fine points around the best few.
 Each tick's algebra is per link, not per candidate: with the link's whitened 6 x n
 Jacobian J_i, G_i = J_i W^2 J_i^T (6 x 6) and g_i = J_i W^2 r are formed once, and a
 candidate at lever l from the link origin only needs B = [I; S(l)] (its force's wrench at
-the origin): H = B^T G_i B, b = B^T g_i, F = H^-1 b, cost = r^T W^2 r - b^T F. When F is
-outside the cone the optimum lies on the cone's boundary, a union of rays s d(phi), s >= 0,
-each with the closed form s = d.b / d^T H d: the best of ``rays`` directions is taken.
+the origin): H = B^T G_i B, b = B^T g_i, F = H^-1 b, cost = r^T W^2 r - b^T F. H is
+quadratic in l: its 6 entries are phi(l) @ P_i, phi the 10 quadratic features of the point,
+so a link's candidates at all the window's ticks are one matrix product; H and b are then
+turned into the point's own frame (inward normal, two tangents), where the cone is
+|F_t| <= mu F_n. When F is outside the cone the optimum lies on the cone's boundary, a union
+of rays s d(phi), s >= 0, each with the closed form s = d.b / d^T H d: the best of ``rays``
+directions is taken.
 
 Search: coarse candidates (``spacing``) over the links the isolation allows, then the fine
 samples (``fine_spacing``) around the best distinct coarse ones, then a continuous pattern
-search in the tangent plane of the best (sub-millimetre steps); all samples, normals, cone
-rays and neighbour lists are precomputed in link frames at construction. The ``spread`` is
+search in the tangent plane of the best (sub-millimetre steps); all samples with their
+frames and features, and neighbour lists, are precomputed in link frames at construction
+(meshes are sampled at the same spacings as primitives). The ``spread`` is
 the distance from the reported point to the farthest evaluated point whose mean cost is
 within a chi-square(2) 99 % margin of the best: honest about a line of action that one tick
 cannot pin, small once the point is pinned.
@@ -43,9 +48,14 @@ force eliminated (r and J^T projected on the complement of its J^T, the Schur co
 the two-point least squares), the other point is searched as a single one; the two are
 alternated once, from the best single point and from the previous pair.
 
-Real time: a new tick of evidence is stored in one call; its coarse scores are computed a
-chunk per call over the next calls, then the search; other calls only re-evaluate the force
-at the located point. The first tick of a contact does everything at once, to answer at once.
+Real time: the work of a new tick (its coarse scores, the search, the pair) is a generator
+of steps of at most STEP work units (one candidate scored at one tick, plus a per-batch
+overhead), and a call runs steps while its ``budget`` lasts (about 0.3 ms of work), so that
+no call does more, a contact's first included: that one answers with the best of the coarse
+candidates scored so far (a provisional point, with a spread as wide as the best few of them
+and the spacing of what was scored), and the search goes on over the next calls. A tick
+that arrives while the previous one's search is still running waits for it (a newer one
+replaces it). Other calls only re-evaluate the force at the located point.
 """
 
 from __future__ import annotations
@@ -70,15 +80,23 @@ EXPLAINED_SIGMAS = 4.0  # a misfit within dof + 4 sqrt(2 dof) (chi-square units)
 SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides
 SEED_LINKS = 3  # the best of each of this many links
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
-COARSE_CHUNK = 400  # coarse candidates scored per call after a new tick
-FINE_CHUNK = 80  # fine samples new to the search scored over the window per call
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
 REFINE_TICKS = 8  # ticks of the window the continuous refinement is scored on
 PAIR_TICKS = 8  # ticks of the window a pair is scored on
 PAIR_PERIOD = 4  # a pair found is searched again every this many new ticks
 PAIR_COARSE_TICKS = 3  # newest ticks the coarse search for a second contact scores
-REGULARIZATION = 1e-9  # of H, relative to its trace: above the rounding of phi @ P
-PAIR_ROUNDS = 1  # alternations between the two points of a pair
+REGULARIZATION = 1e-9  # of H, relative to its trace: above the rounding of the features
+# Real time. Work is counted in units of one candidate point scored at one tick, plus OVERHEAD
+# for each batch scored (what numpy's per-call costs amount to) and TICK_UNITS for building a
+# tick; the search is cut into steps of at most STEP units, and a call of ``update`` runs
+# steps while BUDGET allows, so that no call (a contact's first included) does more.
+STEP = 600
+BUDGET = 900
+OVERHEAD = 150
+TICK_UNITS = 100
+PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's first answer's spread covers
+_DONE = object()  # what next() gives when a search has no step left
+_SYM = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])  # the 6 entries (00, 11, 22, 01, 02, 12) of a symmetric 3 x 3
 
 
 @dataclass(frozen=True)
@@ -90,7 +108,9 @@ class ResidualContact:
         point: (3,) contact point [m], base frame.
         spread: radius [m] of the set of surface points that explain the residual as well
             within the noise (the distance from ``point`` to the farthest of them): the
-            truth lies within it. A few mm when pinned, centimetres along an ambiguity.
+            truth lies within it. A few mm when pinned, centimetres along an ambiguity;
+            while the search of a contact's first tick is under way, also the spacing of
+            the candidates scored so far.
         force: (3,) the best force [N] inside the friction cone at ``point``, this tick.
         fit: RMS misfit |r - J^T F| [Nm] over the window (whitened misfit times the mean
             residual std), of all reported contacts together.
@@ -108,13 +128,13 @@ class ResidualContact:
 @dataclass
 class _Tick:
     """One tick of evidence, per link i >= first in link i's own frame: H(c) = phi(c) @ P_i
-    (the 3 x 3 normal matrix, flattened, of a point c from its quadratic features), and
-    b(c) = g_v + g_w x c; the link frames; the whitened link Jacobians for pairs."""
+    (the 3 x 3 normal matrix of a point c, its 6 entries ``_SYM``, from the point's quadratic
+    features phi), and b(c) = B(c)^T g_i (g = [g_v; g_w]); the link frames; the whitened link
+    Jacobians for pairs."""
 
     first: int
-    P: Array  # (n + 1, 10, 9)
-    gv: Array  # (n + 1, 3)
-    gw: Array  # (n + 1, 3)
+    P: Array  # (n + 1, 60): (10 features x 6 entries), flattened
+    g: Array  # (n + 1, 6)
     rr: float  # r^T W^2 r
     R: Array  # (n + 1, 3, 3)
     o: Array  # (n + 1, 3)
@@ -122,41 +142,46 @@ class _Tick:
     r: Array = field(repr=False)  # (n,) whitened residual
 
 
-@dataclass(frozen=True)
+def _frames(inward: Array) -> Array:
+    """(M, 3, 3) point frames, rows (inward normal, t1, t2), from (M, 3) inward unit normals."""
+    helper = np.where(np.abs(inward[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t1 = np.cross(inward, helper)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return np.stack([inward, t1, np.cross(inward, t1)], axis=1)
+
+
 class _Points:
-    """Candidate points in link frames, with their quadratic features and cone rays."""
+    """Candidate points in link frames (sorted by link), with their frames (inward normal and
+    tangents: the friction cone's axes) and the features that turn a tick into the point's
+    normal matrix and b in its own frame: phi (quadratic features of the point: the link-frame
+    matrix is phi @ P), O (its rotation into the point frame) and Y (b = Y @ g)."""
 
-    link: NDArray[np.intp]  # (M,)
-    local: Array  # (M, 3) [m]
-    inward: Array  # (M, 3) inward unit normal
-    rays: Array  # (M, K, 3) cone edge directions
-    pairs: Array  # (M, K, 6) their products (xx, yy, zz, 2xy, 2xz, 2yz): d^T H d = pairs . H
-    phi: Array  # (M, 10) features (1, x, y, z, xx, yy, zz, xy, xz, yz) of the point
-    spans: dict[int, slice]  # the points of each link (sorted by link)
+    def __init__(self, link: Any, local: Any, frame: Any, features: tuple[Array, Array, Array] | None = None) -> None:
+        self.link, self.local, self.frame = np.asarray(link, dtype=np.intp), np.asarray(local, float), frame
+        if features is None:
+            order = np.argsort(self.link, kind="stable")
+            self.link, self.local, self.frame = self.link[order], self.local[order], np.asarray(frame, float)[order]
+            x, y, z = self.local[:, 0], self.local[:, 1], self.local[:, 2]
+            phi = np.column_stack([np.ones(len(x)), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
+            a, c = self.frame[:, _SYM[0]], self.frame[:, _SYM[1]]  # (M, 6, 3): the pairs of frame rows
+            i, j = _SYM
+            # r_a^T S r_c for a symmetric S given by its 6 entries: diagonal once, off-diagonal twice
+            O = a[:, :, i] * c[:, :, j] + np.where(np.array(i) != np.array(j), a[:, :, j] * c[:, :, i], 0.0)
+            # b = g_v + g_w x c, so r_a . b = [r_a, c x r_a] . g
+            Y = np.concatenate([self.frame, np.cross(self.local[:, None, :], self.frame)], axis=2)
+            features = (phi, O, Y)
+        self.phi, self.O, self.Y = features
+        self.spans = {int(i): slice(int(np.searchsorted(self.link, i)), int(np.searchsorted(self.link, i, "right")))
+                      for i in np.unique(self.link)}
 
-    @classmethod
-    def build(cls, link: Any, local: Any, inward: Any, rays: Any) -> _Points:
-        link = np.asarray(link, dtype=np.intp)
-        order = np.argsort(link, kind="stable")
-        link, local = link[order], np.asarray(local, dtype=float)[order]
-        inward, rays = np.asarray(inward, dtype=float)[order], np.asarray(rays, dtype=float)[order]
-        x, y, z = local[:, 0], local[:, 1], local[:, 2]
-        phi = np.column_stack([np.ones(len(x)), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
-        spans = {int(i): slice(int(np.searchsorted(link, i)), int(np.searchsorted(link, i, "right")))
-                 for i in np.unique(link)}
-        dx, dy, dz = rays[..., 0], rays[..., 1], rays[..., 2]
-        pairs = np.stack([dx * dx, dy * dy, dz * dz, 2 * dx * dy, 2 * dx * dz, 2 * dy * dz], axis=-1)
-        return cls(link, local, inward, rays, pairs, phi, spans)
+    @property
+    def inward(self) -> Array:
+        return self.frame[:, 0]
 
     def take(self, idx: Any) -> _Points:
         """A subset (indices in increasing order keep it sorted by link)."""
         idx = np.asarray(idx, dtype=np.intp)
-        link = self.link[idx]
-        if np.any(np.diff(link) < 0):
-            return _Points.build(link, self.local[idx], self.inward[idx], self.rays[idx])
-        spans = {int(i): slice(int(np.searchsorted(link, i)), int(np.searchsorted(link, i, "right")))
-                 for i in np.unique(link)}
-        return _Points(link, self.local[idx], self.inward[idx], self.rays[idx], self.pairs[idx], self.phi[idx], spans)
+        return _Points(self.link[idx], self.local[idx], self.frame[idx], (self.phi[idx], self.O[idx], self.Y[idx]))
 
 
 _E = np.array([[[0.0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
@@ -174,6 +199,10 @@ def _normal_features(G: Array) -> Array:
     return np.concatenate([A[:, None], linear, np.stack(quad, axis=1)], axis=1).reshape(len(G), 10, 9)
 
 
+# the same map, linear in G, as one (36, 60) matrix: a tick's features cost one product
+_FEATURES = _normal_features(np.eye(36).reshape(36, 6, 6))[:, :, [3 * i + j for i, j in zip(*_SYM)]].reshape(36, 60)
+
+
 def _skew_b(lever: Array) -> Array:
     """B = [I; S(l)] (M, 6, 3): a force's wrench about the link origin, for levers (M, 3)."""
     M = len(lever)
@@ -186,62 +215,43 @@ def _skew_b(lever: Array) -> Array:
     return B
 
 
-def _cross(a: Array, c: Array) -> Array:
-    """a x c for a (3,) or (..., 3) and c (M, 3), broadcast (np.cross is slow on small arrays)."""
-    return np.stack([a[..., 1] * c[:, 2] - a[..., 2] * c[:, 1], a[..., 2] * c[:, 0] - a[..., 0] * c[:, 2],
-                     a[..., 0] * c[:, 1] - a[..., 1] * c[:, 0]], axis=-1)
-
-
-def _solve3(H: Array, b: Array) -> Array:
-    """x = H^-1 b for symmetric (M, 3, 3) H (Cramer's rule; a hair of regularization so
-    that points with fewer than 3 informative joints solve too)."""
-    eps = REGULARIZATION * (H[:, 0, 0] + H[:, 1, 1] + H[:, 2, 2]) + 1e-300
-    a, d, f = H[:, 0, 0] + eps, H[:, 1, 1] + eps, H[:, 2, 2] + eps
-    bb, c, e = H[:, 0, 1], H[:, 0, 2], H[:, 1, 2]
-    A, B, C = d * f - e * e, c * e - bb * f, bb * e - c * d
-    D, E, F = a * f - c * c, bb * c - a * e, a * d - bb * bb
-    det = a * A + bb * B + c * C
-    x, y, z = b[:, 0], b[:, 1], b[:, 2]
-    det = np.where(np.abs(det) > 1e-300, det, np.inf)  # no information at all: F = 0
-    return np.column_stack([A * x + B * y + C * z, B * x + D * y + E * z, C * x + E * y + F * z]) / det[:, None]
-
-
-def _cone_fit(H: Array, b: Array, rr: Array | float, inward: Array, rays: Array, pairs: Array,
-              friction: float, point: NDArray[np.intp] | None = None) -> tuple[Array, Array]:
-    """min_F rr - 2 b.F + F^T H F over the friction cone, per candidate.
+def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array,
+              force: bool = False) -> tuple[Array, Array | None]:
+    """min_F rr - 2 b.F + F^T H F over the friction cone, per candidate, in the point's frame
+    (inward normal, t1, t2), where the cone is |F_t| <= mu F_n.
 
     Args:
-        H: (M, 3, 3); b: (M, 3); rr: r^T W^2 r, scalar or (M,); inward: (M, 3) unit normals into the
-        surface; rays: (M, K, 3) cone boundary directions (same frame as b) and ``pairs``
-        (M, K, 6) their products (``_Points.pairs``); friction: mu; point: optional (M,)
-        row of ``inward``, ``rays`` and ``pairs`` for each candidate (they are then per point,
-        shared by several candidates: one point at several ticks).
+        H: (6, N) entries (00, 11, 22, 01, 02, 12) of the symmetric normal matrices;
+        b: (3, N); rr: r^T W^2 r, scalar or (N,); friction: mu;
+        edges: (K, 3) the cone's boundary rays d_k = (1, mu cos phi_k, mu sin phi_k);
+        force: whether to return the forces too.
 
     Returns:
-        cost (M,) (chi-square units) and the force (M, 3) [N], in the frame of b.
+        cost (N,) (chi-square units) and the force (3, N) [N], point frame (or None).
     """
-    F = _solve3(H, b)
-    cost = rr - np.einsum("mi,mi->m", b, F)
-    if point is not None:
-        inward = inward[point]
-    fn = np.einsum("mi,mi->m", F, inward)
-    ft = np.linalg.norm(F - fn[:, None] * inward, axis=1)
-    out = ft > friction * fn + 1e-9 * np.abs(F).sum(axis=1)
-    if np.any(out):
-        rows_out = np.flatnonzero(out) if point is None else point[out]
-        D, P2 = rays[rows_out], pairs[rows_out]
-        num = np.matmul(D, b[out][:, :, None])[:, :, 0]
-        Ho = H[out]
-        h6 = np.column_stack([Ho[:, 0, 0], Ho[:, 1, 1], Ho[:, 2, 2], Ho[:, 0, 1], Ho[:, 0, 2], Ho[:, 1, 2]])
-        # the same hair of regularization as _solve3: rays in H's null space gain nothing
-        ridge = REGULARIZATION * (Ho[:, 0, 0] + Ho[:, 1, 1] + Ho[:, 2, 2]) + 1e-300
-        den = np.matmul(P2, h6[:, :, None])[:, :, 0] + ridge[:, None] * P2[..., :3].sum(axis=2)
-        gain = np.where(num > 0, num * num / den, 0.0)
-        k = np.argmax(gain, axis=1)
-        rows = np.arange(len(k))
-        best = gain[rows, k]
-        F[out] = (np.maximum(num[rows, k], 0.0) / den[rows, k])[:, None] * D[rows, k]
-        cost[out] = (rr[out] if isinstance(rr, np.ndarray) else rr) - best
+    h00, h11, h22, h01, h02, h12 = H
+    # a hair of regularization, so that points with fewer than 3 informative joints solve too
+    eps = REGULARIZATION * (h00 + h11 + h22) + 1e-300
+    a, d, f = h00 + eps, h11 + eps, h22 + eps
+    A, B, C = d * f - h12 * h12, h02 * h12 - h01 * f, h01 * h12 - h02 * d
+    D, E, G = a * f - h02 * h02, h01 * h02 - a * h12, a * d - h01 * h01
+    det = a * A + h01 * B + h02 * C
+    det = np.where(np.abs(det) > 1e-300, det, np.inf)  # no information at all: F = 0
+    x, y, z = b
+    fn, f1, f2 = (A * x + B * y + C * z) / det, (B * x + D * y + E * z) / det, (C * x + E * y + G * z) / det
+    cost = rr - (x * fn + y * f1 + z * f2)
+    out = np.hypot(f1, f2) > friction * fn + 1e-9 * (np.abs(fn) + np.abs(f1) + np.abs(f2))
+    F = np.stack([fn, f1, f2]) if force else None
+    if np.any(out):  # the best on the cone's boundary: the best ray s d_k, s = d.b / d^T H d
+        num = edges @ b  # (K, N)
+        c, s = edges[:, 1:2], edges[:, 2:3]
+        den = np.hstack([np.ones_like(c), c * c, s * s, 2 * c, 2 * s, 2 * c * s]) @ np.stack([a, d, f, h01, h02, h12])
+        gain = np.square(np.maximum(num, 0.0)) / den
+        cost = np.where(out, rr - gain.max(axis=0), cost)
+        if F is not None:
+            k = np.argmax(gain, axis=0)
+            cols = np.arange(len(k))
+            F = np.where(out, edges[k].T * (np.maximum(num[k, cols], 0.0) / den[k, cols]), F)
     return np.maximum(cost, 0.0), F
 
 
@@ -250,8 +260,7 @@ def _make_tick(first: int, Jw: Array, rw: Array, R: Array, o: Array) -> _Tick:
     local = np.concatenate([np.einsum("lji,ljn->lin", R, Jw[:, :3]),
                             np.einsum("lji,ljn->lin", R, Jw[:, 3:])], axis=1)  # link frames
     G = local @ local.transpose(0, 2, 1)
-    g = local @ rw
-    return _Tick(first, _normal_features(G), g[:, :3].copy(), g[:, 3:].copy(), float(rw @ rw), R, o, Jw, rw)
+    return _Tick(first, G.reshape(len(G), 36) @ _FEATURES, local @ rw, float(rw @ rw), R, o, Jw, rw)
 
 
 def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
@@ -264,16 +273,18 @@ def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
     return _make_tick(first, tick.Jw @ P, P @ tick.r, tick.R, tick.o)
 
 
-def _stack(ticks: list[_Tick]) -> tuple[Array, Array, Array, Array, Array]:
-    return (np.array([t.P for t in ticks]), np.array([t.gv for t in ticks]), np.array([t.gw for t in ticks]),
-            np.array([t.rr for t in ticks]), np.array([t.first for t in ticks]))
+def _stack(ticks: list[_Tick]) -> tuple[Array, ...]:
+    """(P (T, n + 1, 60), g (T, n + 1, 6), rr (T,), first (T,)) of ticks."""
+    return (np.array([t.P for t in ticks]), np.array([t.g for t in ticks]), np.array([t.rr for t in ticks]),
+            np.array([t.first for t in ticks]))
 
 
 class ResidualLocalizer:
     """Contact points and forces from the residual alone, accumulated over the contact.
 
-    Everything the search needs (coarse and fine surface samples with normals, cone rays,
-    neighbour lists) is built here, so the first contact tick costs no more than the others.
+    Everything the search needs (coarse and fine surface samples with their frames,
+    neighbour lists) is built here; no call of ``update`` does more than ``budget`` units of
+    work, the first of a contact included.
 
     Args:
         robot: bundled name, URDF path or RobotModel.
@@ -292,12 +303,16 @@ class ResidualLocalizer:
         force_scale: prior standard deviation [N] of each force component of the reported
             forces (as ``estimate_forces``' ``method="map"``), so that a point that fits
             badly does not report an unbounded force.
+        budget: work units (one candidate scored at one tick, plus OVERHEAD per batch) per
+            call of ``update``, at least ``STEP``: the real-time bound (the default, about
+            0.3 ms on one core). None: each tick's whole search within the call that adds it
+            (offline, or to test the search itself).
     """
 
     def __init__(self, robot: str | RobotModel, residual_std: Any = 0.05, friction: float = 0.5,
                  spacing: float = 0.02, fine_spacing: float = 0.004, max_contacts: int = 2,
                  window: int = 32, stride: int = 20, rays: int = 12, slack: int = 1,
-                 force_scale: float = 50.0) -> None:
+                 force_scale: float = 50.0, budget: int | None = BUDGET) -> None:
         self.robot = RobotModel.load(robot)
         n = self.robot.n
         self.set_noise(residual_std)
@@ -312,13 +327,17 @@ class ResidualLocalizer:
         self.max_contacts, self.window, self.stride = max_contacts, int(window), int(stride)
         if not isinstance(slack, (int, np.integer)) or slack < 0:
             raise InputError(f"slack must be an integer >= 0, got {slack!r}")
-        self.slack = int(slack)
+        if budget is not None and (not isinstance(budget, (int, np.integer)) or budget < STEP):
+            raise InputError(f"budget must be None or an integer >= {STEP}, got {budget!r}")
+        self.slack, self.budget = int(slack), budget
         self.force_scale = scalar(force_scale, "force_scale [N]", 0.0, strict=True)
-        self.fine_spacing = fine_spacing
-        self.coarse = self._points(spacing, rays)
-        self.fine = self._points(fine_spacing, rays)
-        self._chunks = [self.coarse.take(np.arange(k, min(k + COARSE_CHUNK, len(self.coarse.link))))
-                        for k in range(0, len(self.coarse.link), COARSE_CHUNK)]
+        self.spacing, self.fine_spacing = spacing, fine_spacing
+        phi = 2 * np.pi * np.arange(rays) / rays
+        self._edges = np.column_stack([np.ones(rays), self.friction * np.cos(phi), self.friction * np.sin(phi)])
+        # coarse candidates shuffled within each link (seeded): any share of a link's slice is
+        # spread over the link, so the first steps of a contact's first tick see all of it
+        self.coarse = self._points(spacing, np.random.default_rng(0))
+        self.fine = self._points(fine_spacing)
         if not len(self.coarse.link):
             raise InputError(f"robot {self.robot.name} has no collision geometry to locate contacts on")
         # fine samples around each coarse one (same link), for the local search
@@ -331,28 +350,23 @@ class ResidualLocalizer:
                 continue
             tree = cKDTree(self.fine.local[fine_idx])
             for c, near in zip(coarse_idx, tree.query_ball_point(self.coarse.local[coarse_idx], radius)):
-                self.neighbours[c] = fine_idx[np.asarray(near, dtype=np.intp)]
+                self.neighbours[c] = fine_idx[np.sort(np.asarray(near, dtype=np.intp))]
+        self.evaluations = 0  # candidates scored at a tick, in all (for tests)
+        self._units = 0  # work done, in all (``STEP``)
         self.reset()
 
-    def _points(self, spacing: float, count: int) -> _Points:
+    def _points(self, spacing: float, shuffle: np.random.Generator | None = None) -> _Points:
         links, local, inward = [], [], []
         for i, (pts, normals) in enumerate(surface_samples(self.robot, spacing)):
             if i == 0 or not len(pts):
                 continue  # the base does not move: a force on it gives no residual
+            order = shuffle.permutation(len(pts)) if shuffle is not None else np.arange(len(pts))
             links.append(np.full(len(pts), i, dtype=np.intp))
-            local.append(pts)
-            inward.append(-normals)
-        nin = np.vstack(inward) if inward else np.zeros((0, 3))
-        # tangent basis per point, and the cone's boundary rays inward + mu (cos t1 + sin t2)
-        helper = np.where(np.abs(nin[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        t1 = np.cross(nin, helper)
-        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-        t2 = np.cross(nin, t1)
-        phi = 2 * np.pi * np.arange(count) / count
-        rays = nin[:, None, :] + self.friction * (np.cos(phi)[None, :, None] * t1[:, None, :]
-                                                  + np.sin(phi)[None, :, None] * t2[:, None, :])
-        return _Points.build(np.concatenate(links) if links else np.zeros(0, np.intp),
-                             np.vstack(local) if local else np.zeros((0, 3)), nin, rays)
+            local.append(pts[order])
+            inward.append(-normals[order])
+        if not links:
+            return _Points(np.zeros(0, np.intp), np.zeros((0, 3)), np.zeros((0, 3, 3)))
+        return _Points(np.concatenate(links), np.vstack(local), _frames(np.vstack(inward)))
 
     def set_noise(self, residual_std: Any) -> None:
         """The residual noise std [Nm], scalar or (n,), > 0 (after a tare, say)."""
@@ -368,7 +382,7 @@ class ResidualLocalizer:
         """Forget the evidence: call when a contact ends (cheap: the buffers are kept)."""
         n, W = self.robot.n, self.window
         if not hasattr(self, "_P"):  # the ring buffers, allocated once
-            self._P, self._gv, self._gw = np.zeros((W, n + 1, 10, 9)), np.zeros((W, n + 1, 3)), np.zeros((W, n + 1, 3))
+            self._P, self._g = np.zeros((W, n + 1, 60)), np.zeros((W, n + 1, 6))
             self._rr, self._first = np.zeros(W), np.zeros(W, dtype=np.intp)
             self._coarse_cost = np.zeros((W, len(self.coarse.link)))  # per-tick costs, by ring slot
             self._fine_cost = np.zeros((W, len(self.fine.link)))  # per-tick costs, when scored
@@ -378,6 +392,8 @@ class ResidualLocalizer:
         self._count, self._slot = 0, 0  # ticks seen, ring slot of the newest
         self._calls = 0
         self._work: Iterator[None] = iter(())  # the steps left of the newest tick's work
+        self._idle = True  # no work left
+        self._pending: _Tick | None = None  # a tick waiting for the previous one's work to end
         self._pair_state: tuple[list[tuple[_Points, float]], float, float, bool] | None = None
         self._result: list[tuple[_Points, float]] = []  # (the point, its spread [m])
         self._fit, self._cost, self._explained = np.inf, np.inf, False
@@ -388,45 +404,70 @@ class ResidualLocalizer:
         Jw = state.jacobians * w[None, None, :]  # (n + 1, 6, n) whitened, base frame
         return _make_tick(first, Jw, r * w, state.rotations, state.positions)
 
-    def _score(self, pts: _Points, tick: _Tick) -> Array:
-        """Cost (M,) of candidate points at one tick (inf on links the isolation excludes)."""
-        cost = np.full(len(pts.link), np.inf)
-        spans = [(i, span) for i, span in pts.spans.items() if i >= tick.first]
-        if not spans:
-            return cost
-        H = np.concatenate([pts.phi[span] @ tick.P[i] for i, span in spans]).reshape(-1, 3, 3)
-        b = np.concatenate([tick.gv[i] + _cross(tick.gw[i], pts.local[span]) for i, span in spans])
-        rows = np.concatenate([np.arange(span.start, span.stop) for _, span in spans])
-        cost[rows], _ = _cone_fit(H, b, tick.rr, pts.inward[rows], pts.rays[rows], pts.pairs[rows], self.friction)
-        return cost
-
-    def _window_cost(self, pts: _Points, stack: tuple[Array, ...] | None = None) -> Array:
-        """Mean cost (M,) of points over the window (or over the ticks of ``stack``)."""
-        return self._tick_costs(pts, stack).mean(axis=0)
-
-    def _tick_costs(self, pts: _Points, stack: tuple[Array, ...] | None = None) -> Array:
-        """Cost (T, M) of points at each tick held (in slot order), all ticks at once."""
+    def _ring(self) -> tuple[NDArray[Any], ...]:
+        """The window's ticks as a stack (in ring-slot order)."""
         held = min(self._count, self.window)
-        ring: tuple[Array, ...] = (self._P, self._gv, self._gw, self._rr, self._first)  # type: ignore[assignment]
-        P, gv, gw, rr, first = stack or tuple(a[:held] for a in ring)
+        return self._P[:held], self._g[:held], self._rr[:held], self._first[:held]
+
+    def _costs(self, pts: _Points, stack: tuple[Array, ...], pieces: list[tuple[int, slice]] | None = None) -> Array:
+        """Cost (T, M) of points at each tick of ``stack`` (inf on links a tick's isolation
+        excludes): of all of ``pts``, or of the (link, slice) ``pieces`` of it, in order.
+        The point-frame normal matrices and b of all the points of a link at all the ticks
+        are two matrix products."""
+        P, g, rr, first = stack
         T = len(rr)
-        cost = np.full((T, len(pts.link)), np.inf)
-        for i, span in pts.spans.items():
-            valid = np.flatnonzero(first <= i)
-            if not len(valid):
-                continue
-            m, tv = span.stop - span.start, len(valid)
-            H = np.matmul(pts.phi[span][None], P[valid, i]).reshape(-1, 3, 3)
-            b = (gv[valid, i][:, None, :] + _cross(gw[valid, i][:, None, :], pts.local[span])).reshape(-1, 3)
-            point = np.tile(np.arange(m), tv)
-            c_all, _ = _cone_fit(H, b, np.repeat(rr[valid], m), pts.inward[span], pts.rays[span], pts.pairs[span],
-                                 self.friction, point)
-            cost[valid, span] = c_all.reshape(tv, m)
+        H, b, link = [], [], []
+        for i, part in pts.spans.items() if pieces is None else pieces:
+            m = part.stop - part.start
+            if m > 0:
+                Pi = P[:, i].reshape(T, 10, 6).transpose(1, 2, 0).reshape(10, 6 * T)
+                H.append(np.matmul(pts.O[part], (pts.phi[part] @ Pi).reshape(m, 6, T)))
+                b.append((pts.Y[part].reshape(3 * m, 6) @ g[:, i].T).reshape(m, 3, T))
+                link.append(np.full(m, i))
+        if not H:
+            return np.zeros((T, 0))
+        M = sum(len(k) for k in link)
+        cost, _ = _cone_fit(np.concatenate(H).transpose(1, 0, 2).reshape(6, M * T),
+                            np.concatenate(b).transpose(1, 0, 2).reshape(3, M * T), np.tile(rr, M),
+                            self.friction, self._edges)
+        cost = cost.reshape(M, T)
+        cost[np.concatenate(link)[:, None] < first[None, :]] = np.inf
+        self.evaluations += cost.size
+        self._units += cost.size + OVERHEAD
+        return cost.T
+
+    def _chunks(self, pts: _Points, first: int, ticks: int) -> list[list[tuple[int, slice]]]:
+        """The points of links >= first as steps of at most STEP units at ``ticks`` ticks: each
+        step a share of every link (``pts`` is shuffled within links)."""
+        spans = [(i, s) for i, s in pts.spans.items() if i >= first]
+        total = sum(s.stop - s.start for _, s in spans)
+        per = max((STEP - OVERHEAD) // ticks - len(spans), 1)  # less the rounding up of each link's share
+        count = max(1, -(-total // per))
+        return [[(i, slice(s.start + k * (s.stop - s.start) // count, s.start + (k + 1) * (s.stop - s.start) // count))
+                 for i, s in spans] for k in range(count)]
+
+    def _scan(self, pts: _Points, stack: tuple[Array, ...], first: int,
+              out: Array | None = None) -> Generator[None, None, Array]:
+        """Mean cost (M,) over ``stack`` of the points of links >= first (inf elsewhere), a
+        step at a time; written into ``out`` as it goes (the newest tick's coarse row)."""
+        cost = np.full(len(pts.link), np.inf) if out is None else out
+        cost.fill(np.inf)
+        chunks = self._chunks(pts, first, len(stack[2]))
+        for k, pieces in enumerate(chunks):
+            part = self._costs(pts, stack, pieces)
+            j = 0
+            for _, s in pieces:
+                cost[s] = part[:, j: j + s.stop - s.start].mean(axis=0)
+                j += s.stop - s.start
+            if out is not None and self._count == 1:  # a contact's first tick: answer as it goes
+                self._provisional(cost, (k + 1) / len(chunks))
+            yield
         return cost
 
     # -- the search ------------------------------------------------------------------------
     def update(self, state: ModelState, residual: Any, link: int) -> list[ResidualContact]:
-        """Add this tick's evidence (every ``stride`` calls) and return the contacts.
+        """Add this tick's evidence (every ``stride`` calls), run the search for at most
+        ``budget`` units, and return the contacts.
 
         Args:
             state: the tick's ModelState.
@@ -436,7 +477,7 @@ class ResidualLocalizer:
 
         Returns:
             One contact, or two when one point cannot explain r and two can (each flagged
-            ``explained`` or not).
+            ``explained`` or not); none until the first step of a contact has been scored.
         """
         if not isinstance(state, ModelState):
             raise InputError(f"state must be the tick's ModelState, got {type(state).__name__}")
@@ -444,50 +485,79 @@ class ResidualLocalizer:
         first = max(1, self.robot.link_index(link) - self.slack)
         if self._ticks and first < self._ticks[-1].first:
             self.reset()  # a more proximal link than the evidence was gathered for
+        start = self._units
         if self._calls % self.stride == 0:
-            for _ in self._work:  # what is left of the previous tick's work (rarely anything)
-                pass
-            self._add(self._tick(state, r, first))
-            if not self._result or self.stride == 1:  # the first tick of a contact answers at once
-                for _ in self._work:
-                    pass
-        else:
-            next(self._work, None)  # one step of the new tick's work per call
+            tick = self._tick(state, r, first)
+            self._units += TICK_UNITS
+            if self._idle:
+                self._add(tick)
+            else:  # the previous tick's search goes on; this tick waits (a newer one replaces it)
+                self._pending = tick
+        while self.budget is None or self._units - start + STEP <= self.budget:
+            if next(self._work, _DONE) is not _DONE:
+                continue
+            if self._pending is None:
+                self._idle = True
+                break
+            self._add(self._pending)
+            self._pending = None
         self._calls += 1
         return self._report(state, r)
 
     def _add(self, tick: _Tick) -> None:
         """Store a tick in the ring of the window (overwriting the oldest); its coarse
-        scores and the search follow, a step per call (real time: no call does it all)."""
+        scores and the search follow, a step at a time."""
         slot = self._count % self.window
         self._count += 1
         self._ticks = [*self._ticks, tick][-self.window:]
-        self._P[slot], self._gv[slot], self._gw[slot] = tick.P, tick.gv, tick.gw
-        self._rr[slot], self._first[slot] = tick.rr, tick.first
+        self._P[slot], self._g[slot], self._rr[slot], self._first[slot] = tick.P, tick.g, tick.rr, tick.first
         self._slot = slot
-        self._work = self._steps()
+        self._work, self._idle = self._steps(), False
 
     def _steps(self) -> Iterator[None]:
-        """The work of a new tick: its coarse scores a chunk at a time, then the search."""
-        for k, chunk in enumerate(self._chunks):
-            part = slice(k * COARSE_CHUNK, k * COARSE_CHUNK + len(chunk.link))
-            self._coarse_cost[self._slot, part] = self._score(chunk, self._ticks[-1])
-            yield
+        """The work of a new tick: its coarse scores a step at a time, then the search."""
+        tick = self._ticks[-1]
+        yield from self._scan(self.coarse, _stack([tick]), tick.first, self._coarse_cost[self._slot])
         yield from self._search()
+
+    def _provisional(self, cost: Array, share: float) -> None:
+        """A contact's first answer, from the share of the coarse candidates scored so far:
+        the best of them. Its spread covers the best PROVISIONAL of them (the truth's nearest
+        coarse candidates are among the best few, seldom the best: the coarse spacing alone
+        costs more misfit than the noise), widened by the spacing of what has been scored."""
+        scored = np.flatnonzero(np.isfinite(cost))
+        if not len(scored):
+            return
+        best = int(np.argmin(cost))
+        best_cost = float(cost[best])
+        few = int(np.ceil(PROVISIONAL * len(scored)))
+        limit = max(best_cost + self._margin(best_cost, 3), float(np.partition(cost[scored], few)[few]))
+        world = self._world(self.coarse, np.flatnonzero(cost <= limit))
+        here = self._world(self.coarse, [best])[0]
+        spread = float(np.max(np.linalg.norm(world - here, axis=1), initial=0.0)) + self.spacing / np.sqrt(share)
+        dof = max(self.robot.n - 3, 1)
+        self._result = [(self.coarse.take([best]), spread)]
+        self._cost, self._fit = best_cost, float(np.sqrt(best_cost)) * self.std_mean
+        self._explained = bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof))
 
     def _fine_costs(self, idx: NDArray[np.intp]) -> Generator[None, None, Array]:
         """Mean window cost of fine samples, from the cache of per-tick costs (samples new to
-        the search are scored over the whole window, FINE_CHUNK of them per step)."""
+        the search are scored over the whole window, a step at a time)."""
         T = min(self._count, self.window)
+        ring = self._ring()
         behind = idx[self._upto[idx] < self._count - 1]  # not scored for the whole window
-        for k in range(0, len(behind), FINE_CHUNK):
-            sel = behind[k: k + FINE_CHUNK]
-            self._fine_cost[:T, sel] = self._tick_costs(self.fine.take(sel))
+        per = max((STEP - OVERHEAD) // T, 1)
+        for k in range(0, len(behind), per):
+            sel = behind[k: k + per]
+            self._fine_cost[:T, sel] = self._costs(self.fine.take(sel), ring)
             self._upto[sel] = self._count
             yield
         last = idx[self._upto[idx] == self._count - 1]
-        if len(last):  # scored up to the previous tick: only the newest
-            self._fine_cost[self._slot, last] = self._score(self.fine.take(last), self._ticks[-1])
+        newest = tuple(a[self._slot: self._slot + 1] for a in ring)
+        for k in range(0, len(last), STEP - OVERHEAD):  # scored up to the previous tick: only the newest
+            sel = last[k: k + STEP - OVERHEAD]
+            self._fine_cost[self._slot, sel] = self._costs(self.fine.take(sel), newest)[0]
+            yield
         self._upto[idx] = self._count
         return self._fine_cost[:T, idx].mean(axis=0)
 
@@ -525,7 +595,6 @@ class ResidualLocalizer:
             return
         fine_idx = np.unique(np.concatenate([self.neighbours[s] for s in seeds]))
         fine_cost = (yield from self._fine_costs(fine_idx)) if len(fine_idx) else np.zeros(0)
-        yield
         k = int(np.argmin(fine_cost)) if len(fine_idx) else -1
         if k < 0 or coarse.min() < fine_cost[k]:
             best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
@@ -533,20 +602,16 @@ class ResidualLocalizer:
             step = max(1, len(self._ticks) // REFINE_TICKS)  # a subsample of the window, newest kept
             some = _stack(self._ticks[::-1][::step][::-1])
             best, _ = yield from self._refine(self.fine.take([fine_idx[k]]), np.inf, some)
-            best_cost = min(float(self._window_cost(best)[0]), float(fine_cost[k]))
+            best_cost = min(float(self._costs(best, self._ring()).mean()), float(fine_cost[k]))
+            yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
-        points = np.vstack([self._world(self.coarse, np.arange(len(coarse))), self._world(self.fine, fine_idx)])
-        costs = np.concatenate([coarse, fine_cost])
-        fits = costs <= best_cost + self._margin(best_cost, 3)
-        here = self._world(best, [0])[0]
-        spread = float(np.max(np.linalg.norm(points[fits] - here, axis=1), initial=0.0))
+        spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3)
         dof = max(self.robot.n - 3, 1)
         single = ([(best, spread)], best_cost, float(np.sqrt(best_cost)) * self.std_mean,
                   bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)))
         outcome = single
         if self.max_contacts == 2 and not single[3]:
             if self._pair_state is None or self._count % PAIR_PERIOD == 0 or self.stride == 1:
-                yield
                 pair = yield from self._pair(best)
                 self._pair_state = pair if pair is not None and pair[1] < PAIR_GAIN * best_cost else None
             if self._pair_state is not None:  # the pair found lately stands until searched again
@@ -554,6 +619,18 @@ class ResidualLocalizer:
         else:
             self._pair_state = None
         self._result, self._cost, self._fit, self._explained = outcome
+
+    def _spread(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
+                fine_cost: Array, unknowns: int) -> float:
+        """The distance from ``best`` to the farthest scored point that fits as well within the
+        noise (``_margin``); a coarse one stands for the patch around it (half the spacing more)."""
+        margin = best_cost + self._margin(best_cost, unknowns)
+        here = self._world(best, [0])[0]
+        c = np.flatnonzero(coarse <= margin)
+        far = np.linalg.norm(self._world(self.coarse, c) - here, axis=1) + self.spacing / 2
+        f = fine_idx[fine_cost <= margin]
+        near = np.linalg.norm(self._world(self.fine, f) - here, axis=1)
+        return float(max(np.max(far, initial=0.0), np.max(near, initial=0.0)))
 
     def _margin(self, best_cost: float, unknowns: int) -> float:
         """How much worse than the best a point may fit and still count as fitting: the
@@ -563,20 +640,16 @@ class ResidualLocalizer:
         return CONSISTENT * max(1.0, best_cost / dof)
 
     def _refine(self, pt: _Points, cost: float,
-                stack: tuple[Array, ...] | None = None) -> Generator[None, None, tuple[_Points, float]]:
-        """Continuous search in the tangent plane of a fine sample, keeping its normal and
-        cone: a 5 x 5 grid of a quarter of the fine spacing, then a 3 x 3 of an eighth."""
-        inward = pt.inward[0]
-        t1 = np.cross(inward, [1.0, 0.0, 0.0] if abs(inward[0]) < 0.9 else [0.0, 1.0, 0.0])
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(inward, t1)
+                stack: tuple[Array, ...]) -> Generator[None, None, tuple[_Points, float]]:
+        """Continuous search in the tangent plane of a fine sample, keeping its frame (normal
+        and cone): a 5 x 5 grid of a quarter of the fine spacing, then a 3 x 3 of an eighth."""
+        t1, t2 = pt.frame[0, 1], pt.frame[0, 2]
         for half, step in ((2, self.fine_spacing / 4), (1, self.fine_spacing / 8)):
             u, v = np.meshgrid(np.arange(-half, half + 1), np.arange(-half, half + 1))
             offsets = step * (u.reshape(-1, 1) * t1 + v.reshape(-1, 1) * t2)
             m = len(offsets)
-            trial = _Points.build(np.repeat(pt.link, m), pt.local + offsets,
-                                  np.repeat(pt.inward, m, axis=0), np.repeat(pt.rays, m, axis=0))
-            costs = self._window_cost(trial, stack)
+            trial = _Points(np.repeat(pt.link, m), pt.local + offsets, np.repeat(pt.frame, m, axis=0))
+            costs = self._costs(trial, stack).mean(axis=0)
             j = int(np.argmin(costs))
             if costs[j] < cost:
                 pt, cost = trial.take([j]), float(costs[j])
@@ -619,23 +692,28 @@ class ResidualLocalizer:
         """
         link, local = int(other.link[0]), other.local[0]
         step = max(1, len(self._ticks) // PAIR_TICKS)  # a subsample of the window, newest kept
-        ticks = [_deflated(t, link, local, first_link) for t in self._ticks[::-1][::step][::-1]]
-        coarse = self._window_cost(self.coarse, _stack(ticks[-PAIR_COARSE_TICKS:]))
+        ticks = []
+        for t in self._ticks[::-1][::step][::-1]:
+            ticks.append(_deflated(t, link, local, first_link))
+            self._units += TICK_UNITS
+            yield
+        coarse = yield from self._scan(self.coarse, _stack(ticks[-PAIR_COARSE_TICKS:]), first_link)
         here = self._world(other, [0])[0]
         coarse[np.linalg.norm(self._world(self.coarse, np.arange(len(coarse))) - here, axis=1) < SEED_DISTANCE] = np.inf
-        yield
         if not np.any(np.isfinite(coarse)):
             return None
         seed = int(np.argmin(coarse))
         fine_idx = self.neighbours[seed]
         if not len(fine_idx):
-            return self.coarse.take([seed]), 0.0, float(coarse[seed])
+            return self.coarse.take([seed]), self.spacing / 2, float(coarse[seed])
         stack = _stack(ticks)
-        fine = self.fine.take(fine_idx)
-        fine_cost = self._window_cost(fine, stack)
-        yield
+        fine_cost = np.empty(len(fine_idx))
+        per = max((STEP - OVERHEAD) // len(ticks), 1)
+        for k in range(0, len(fine_idx), per):
+            fine_cost[k: k + per] = self._costs(self.fine.take(fine_idx[k: k + per]), stack).mean(axis=0)
+            yield
         k = int(np.argmin(fine_cost))
-        point, cost = yield from self._refine(fine.take([k]), float(fine_cost[k]), stack)
+        point, cost = yield from self._refine(self.fine.take([fine_idx[k]]), float(fine_cost[k]), stack)
         fits = fine_cost <= cost + self._margin(cost, 6)
         world = self._world(self.fine, fine_idx)
         spread = float(np.max(np.linalg.norm(world[fits] - self._world(point, [0])[0], axis=1), initial=0.0))
@@ -654,11 +732,12 @@ class ResidualLocalizer:
             found.append((i, R @ pt.local[0] + o, spread, R))
         A = np.hstack([_jt(state, i, p) for i, p, _, _ in found]) * w[:, None]
         if len(found) == 1:
-            pt, R = self._result[0][0], found[0][3]
-            Al = A @ R  # the force in the link frame, where the cone is
-            H = Al.T @ Al + np.eye(3) / self.force_scale**2  # the prior of estimate_forces' "map"
-            _, F = _cone_fit(H[None], (Al.T @ rw)[None], float(rw @ rw), pt.inward, pt.rays, pt.pairs, self.friction)
-            forces = [R @ F[0]]
+            frame, R = self._result[0][0].frame[0], found[0][3]
+            Ap = A @ R @ frame.T  # the force in the point's frame, where the cone is
+            H = Ap.T @ Ap + np.eye(3) / self.force_scale**2  # the prior of estimate_forces' "map"
+            _, F = _cone_fit(H[_SYM][:, None], (Ap.T @ rw)[:, None], float(rw @ rw), self.friction, self._edges, True)
+            assert F is not None
+            forces = [R @ frame.T @ F[:, 0]]
         else:  # two contacts: both forces by regularized least squares
             both = np.linalg.solve(A.T @ A + np.eye(6) / self.force_scale**2, A.T @ rw)
             forces = [both[:3], both[3:]]
