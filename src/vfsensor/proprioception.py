@@ -215,19 +215,17 @@ def _skew_b(lever: Array) -> Array:
     return B
 
 
-def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array,
-              force: bool = False) -> tuple[Array, Array | None]:
+def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array) -> Array:
     """min_F rr - 2 b.F + F^T H F over the friction cone, per candidate, in the point's frame
     (inward normal, t1, t2), where the cone is |F_t| <= mu F_n.
 
     Args:
         H: (6, N) entries (00, 11, 22, 01, 02, 12) of the symmetric normal matrices;
         b: (3, N); rr: r^T W^2 r, scalar or (N,); friction: mu;
-        edges: (K, 3) the cone's boundary rays d_k = (1, mu cos phi_k, mu sin phi_k);
-        force: whether to return the forces too.
+        edges: (K, 3) the cone's boundary rays d_k = (1, mu cos phi_k, mu sin phi_k).
 
     Returns:
-        cost (N,) (chi-square units) and the force (3, N) [N], point frame (or None).
+        cost (N,) (chi-square units).
     """
     h00, h11, h22, h01, h02, h12 = H
     # a hair of regularization, so that points with fewer than 3 informative joints solve too
@@ -241,18 +239,13 @@ def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array,
     fn, f1, f2 = (A * x + B * y + C * z) / det, (B * x + D * y + E * z) / det, (C * x + E * y + G * z) / det
     cost = rr - (x * fn + y * f1 + z * f2)
     out = np.hypot(f1, f2) > friction * fn + 1e-9 * (np.abs(fn) + np.abs(f1) + np.abs(f2))
-    F = np.stack([fn, f1, f2]) if force else None
     if np.any(out):  # the best on the cone's boundary: the best ray s d_k, s = d.b / d^T H d
         num = edges @ b  # (K, N)
         c, s = edges[:, 1:2], edges[:, 2:3]
         den = np.hstack([np.ones_like(c), c * c, s * s, 2 * c, 2 * s, 2 * c * s]) @ np.stack([a, d, f, h01, h02, h12])
         gain = np.square(np.maximum(num, 0.0)) / den
         cost = np.where(out, rr - gain.max(axis=0), cost)
-        if F is not None:
-            k = np.argmax(gain, axis=0)
-            cols = np.arange(len(k))
-            F = np.where(out, edges[k].T * (np.maximum(num[k, cols], 0.0) / den[k, cols]), F)
-    return np.maximum(cost, 0.0), F
+    return np.maximum(cost, 0.0)
 
 
 def _make_tick(first: int, Jw: Array, rw: Array, R: Array, o: Array) -> _Tick:
@@ -427,7 +420,7 @@ class ResidualLocalizer:
         if not H:
             return np.zeros((T, 0))
         M = sum(len(k) for k in link)
-        cost, _ = _cone_fit(np.concatenate(H).transpose(1, 0, 2).reshape(6, M * T),
+        cost = _cone_fit(np.concatenate(H).transpose(1, 0, 2).reshape(6, M * T),
                             np.concatenate(b).transpose(1, 0, 2).reshape(3, M * T), np.tile(rr, M),
                             self.friction, self._edges)
         cost = cost.reshape(M, T)
@@ -735,9 +728,13 @@ class ResidualLocalizer:
             frame, R = self._result[0][0].frame[0], found[0][3]
             Ap = A @ R @ frame.T  # the force in the point's frame, where the cone is
             H = Ap.T @ Ap + np.eye(3) / self.force_scale**2  # the prior of estimate_forces' "map"
-            _, F = _cone_fit(H[_SYM][:, None], (Ap.T @ rw)[:, None], float(rw @ rw), self.friction, self._edges, True)
-            assert F is not None
-            forces = [R @ frame.T @ F[:, 0]]
+            b = Ap.T @ rw
+            F = np.linalg.solve(H, b)
+            if np.hypot(F[1], F[2]) > self.friction * F[0]:  # outside the cone: its best ray (as _cone_fit)
+                num, den = self._edges @ b, np.einsum("ki,ij,kj->k", self._edges, H, self._edges)
+                k = int(np.argmax(np.square(np.maximum(num, 0.0)) / den))
+                F = max(float(num[k]), 0.0) / float(den[k]) * self._edges[k]
+            forces = [R @ frame.T @ F]
         else:  # two contacts: both forces by regularized least squares
             both = np.linalg.solve(A.T @ A + np.eye(6) / self.force_scale**2, A.T @ rw)
             forces = [both[:3], both[3:]]
