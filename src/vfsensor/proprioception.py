@@ -81,6 +81,11 @@ SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides
 SEED_LINKS = 3  # the best of each of this many links
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
+# A second contact is searched only when one point's misfit exceeds this many times what noise
+# explains: on a moving arm, model and observer-lag errors leave one true contact a misfit of
+# 1-3 times that, which two points (10 unknowns a tick) always "explain"; two true contacts
+# leave one point 100 times or more.
+PAIR_MISFIT = 5.0
 REFINE_TICKS = 8  # ticks of the window the continuous refinement is scored on
 PAIR_TICKS = 8  # ticks of the window a pair is scored on
 PAIR_PERIOD = 4  # a pair found is searched again every this many new ticks
@@ -603,7 +608,8 @@ class ResidualLocalizer:
         single = ([(best, spread)], best_cost, float(np.sqrt(best_cost)) * self.std_mean,
                   bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)))
         outcome = single
-        if self.max_contacts == 2 and not single[3]:
+        threshold = dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)
+        if self.max_contacts == 2 and best_cost > PAIR_MISFIT * threshold:
             if self._pair_state is None or self._count % PAIR_PERIOD == 0 or self.stride == 1:
                 pair = yield from self._pair(best)
                 self._pair_state = pair if pair is not None and pair[1] < PAIR_GAIN * best_cost else None
