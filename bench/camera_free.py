@@ -1,6 +1,8 @@
 """Camera-free contact localization and force estimation, scored against MuJoCo.
 
 ``python bench/camera_free.py [--robot lwr4] [--cases 4] [--seed 0] [--quick] [--json OUT.json]``
+(``--json`` adds the run to the file under the arm's name: bench/camera_free_results.json
+holds one run per arm.)
 
 For every link from 3 to n, ``--cases`` pushes of 10-50 N at seeded random points of the
 link's outer surface (``vfsensor.sim.sampling.surface_points``), the force fixed in the link's
@@ -26,6 +28,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -349,6 +353,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--quick", action="store_true", help="a smoke test: one case on two links")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
     robot = RobotModel(args.robot)
     duration = 0.8 if args.quick else 1.2
     links = [robot.n - 1, robot.n] if args.quick else list(range(3, robot.n + 1))
@@ -366,11 +371,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     forces = {label: force_near_singular(args.robot, seeds, noise, duration)
               for label, noise in (("noise-free", False), ("realistic", True))}
     print(format_summary(table, forces))
-    result = {"table": table,
+    result = {"command": "python bench/camera_free.py " + " ".join(sys.argv[1:] if argv is None else argv),
+              "load_average_1min": [load, os.getloadavg()[0]],  # at the start and the end: timings move with it
+              "table": table,
               "forces": {k: {kk: vv for kk, vv in v.items() if kk != "times"} for k, v in forces.items()},
               "cases": [{k: v for k, v in c.items() if k not in ("times", "tick_times", "first_times")} for c in cases]}
-    if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2, default=float))
+    if args.json is not None:  # one entry per arm: the file keeps the other arms' runs
+        store = json.loads(args.json.read_text()) if args.json.exists() else {}
+        store[args.robot] = result
+        args.json.write_text(json.dumps(store, indent=1, default=float))
     return result
 
 

@@ -17,6 +17,7 @@ from vfsensor.errors import InputError, UnknownLinkError
 from vfsensor.model import RobotModel
 from vfsensor.perception.surface import RobotSurface, surface_samples
 from vfsensor.proprioception import ResidualLocalizer
+from vfsensor.robots import example_robot_data
 from vfsensor.sim.sampling import surface_points
 
 SPACING = 0.004  # the localizer's fine spacing
@@ -146,6 +147,36 @@ def test_no_call_does_more_than_its_budget_and_the_first_answers(lwr4: RobotMode
     assert max(work) <= localizer.budget and max(work) > localizer.budget / 4
     assert all(first_covered)  # the provisional spread is honest too
     assert np.median(last_errors) < 5e-3 and all(last_covered)
+
+
+@pytest.mark.parametrize("name", ["xarm7", "panda"])
+def test_mesh_arms_in_real_time(name: str) -> None:
+    """Third-party arms with mesh geometry: the moving arm pushed on link 5 or 6, every call
+    within the budget; the truth (virtual work of the force) within the reported spread."""
+    if example_robot_data() is None:
+        pytest.skip("example-robot-data is not installed")
+    robot = RobotModel(name)
+    localizer = ResidualLocalizer(robot, residual_std=0.01)
+    rng = np.random.default_rng(3)
+    work, errors, covered = [], [], []
+    for link in (5, 6):
+        q0 = random_q(robot, rng)
+        point, normal = surface_points(robot, q0, link, 1, rng)
+        R0, p0 = robot.link_placements(q0)
+        local, local_force = R0[link].T @ (point[0] - p0[link]), R0[link].T @ push(normal[0], rng)
+        localizer.reset()
+        for k in range(12 * 20):
+            q = q0 + 0.3 * np.sin(0.15 * k / 20 + np.arange(robot.n))
+            R, p = robot.link_placements(q)
+            truth = R[link] @ local + p[link]
+            before = localizer.evaluations
+            found = localizer.update(robot.update(q, np.zeros(robot.n)),
+                                     fd_torque(robot, q, link, truth, R[link] @ local_force), link)
+            work.append(localizer.evaluations - before)
+        errors.append(np.linalg.norm(found[0].point - truth))
+        covered.append(errors[-1] <= found[0].spread + SPACING)
+    assert max(work) <= localizer.budget  # type: ignore[operator]
+    assert all(covered) and np.median(errors) < 0.02
 
 
 def test_noisy_residual_localized_within_the_spread(lwr4: RobotModel) -> None:

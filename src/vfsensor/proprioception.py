@@ -38,12 +38,14 @@ Search: coarse candidates (``spacing``) over the links the isolation allows, the
 samples (``fine_spacing``) around the best distinct coarse ones, then a continuous pattern
 search in the tangent plane of the best (sub-millimetre steps); all samples with their
 frames and features, and neighbour lists, are precomputed in link frames at construction
-(meshes are sampled at the same spacings as primitives). The ``spread`` is
-the distance from the reported point to the farthest evaluated point whose mean cost is
-within a chi-square(2) 99 % margin of the best: honest about a line of action that one tick
-cannot pin, small once the point is pinned.
+(meshes are sampled at the same spacings as primitives). The ``spread`` is the distance
+from the reported point to the farthest evaluated point whose mean cost is within a
+chi-square(2) 99 % margin of the best (scaled by the best's reduced misfit when that exceeds
+1: a moving arm's model and lag errors; a coarse point counts half the coarse spacing
+more, the patch it stands for): honest about a line of action that one tick cannot pin,
+small once the point is pinned.
 
-Two contacts, when the best point does not explain r within the noise: with one point's
+Two contacts, when the best point's misfit is far beyond the noise (``PAIR_MISFIT``): with one point's
 force eliminated (r and J^T projected on the complement of its J^T, the Schur complement of
 the two-point least squares), the other point is searched as a single one; the two are
 alternated once, from the best single point and from the previous pair.
