@@ -147,6 +147,7 @@ class _Tick:
     o: Array  # (n + 1, 3)
     Jw: Array = field(repr=False)  # (n + 1, 6, n): whitened link Jacobians, base frame
     r: Array = field(repr=False)  # (n,) whitened residual
+    isolated: int = 0  # the detector's isolated link
 
 
 def _frames(inward: Array) -> Array:
@@ -299,7 +300,8 @@ class ResidualLocalizer:
             every 20 ms by default, a window of 0.64 s; consecutive ticks carry nearly the same information).
         rays: cone boundary directions tried when the best force lies outside the cone.
         slack: links proximal to the isolated one searched too (model error on a moving arm
-            can make a distal joint look loaded, so the isolation can be one link too far).
+            can make a distal joint look loaded, so the isolation can be a link or two too
+            far: the benchmark's moving arms with realistic noise show both).
         force_scale: prior standard deviation [N] of each force component of the reported
             forces (as ``estimate_forces``' ``method="map"``), so that a point that fits
             badly does not report an unbounded force.
@@ -311,7 +313,7 @@ class ResidualLocalizer:
 
     def __init__(self, robot: str | RobotModel, residual_std: Any = 0.05, friction: float = 0.5,
                  spacing: float = 0.02, fine_spacing: float = 0.004, max_contacts: int = 2,
-                 window: int = 32, stride: int = 20, rays: int = 12, slack: int = 1,
+                 window: int = 32, stride: int = 20, rays: int = 12, slack: int = 2,
                  force_scale: float = 50.0, budget: int | None = BUDGET) -> None:
         self.robot = RobotModel.load(robot)
         n = self.robot.n
@@ -436,30 +438,38 @@ class ResidualLocalizer:
         self._units += cost.size + OVERHEAD
         return cost.T
 
-    def _chunks(self, pts: _Points, first: int, ticks: int) -> list[list[tuple[int, slice]]]:
+    def _chunks(self, pts: _Points, first: int, ticks: int, lead: int = 0) -> list[list[tuple[int, slice]]]:
         """The points of links >= first as steps of at most STEP units at ``ticks`` ticks: each
-        step a share of every link (``pts`` is shuffled within links)."""
-        spans = [(i, s) for i, s in pts.spans.items() if i >= first]
-        total = sum(s.stop - s.start for _, s in spans)
-        per = max((STEP - OVERHEAD) // ticks - len(spans), 1)  # less the rounding up of each link's share
-        count = max(1, -(-total // per))
-        return [[(i, slice(s.start + k * (s.stop - s.start) // count, s.start + (k + 1) * (s.stop - s.start) // count))
-                 for i, s in spans] for k in range(count)]
+        step a share of every link (``pts`` is shuffled within links); those of links >= lead
+        (the isolated link and distal: the likelier) in the first steps."""
+        out = []
+        for lo, hi in ((max(first, lead), np.inf), (first, max(first, lead))):
+            spans = [(i, s) for i, s in pts.spans.items() if lo <= i < hi]
+            total = sum(s.stop - s.start for _, s in spans)
+            if not total:
+                continue
+            per = max((STEP - OVERHEAD) // ticks - len(spans), 1)  # less the rounding up of each link's share
+            count = -(-total // per)
+            out += [[(i, slice(s.start + k * (s.stop - s.start) // count,
+                               s.start + (k + 1) * (s.stop - s.start) // count)) for i, s in spans]
+                    for k in range(count)]
+        return out
 
-    def _scan(self, pts: _Points, stack: tuple[Array, ...], first: int,
-              out: Array | None = None) -> Generator[None, None, Array]:
+    def _scan(self, pts: _Points, stack: tuple[Array, ...], first: int, out: Array | None = None,
+              lead: int = 0) -> Generator[None, None, Array]:
         """Mean cost (M,) over ``stack`` of the points of links >= first (inf elsewhere), a
-        step at a time; written into ``out`` as it goes (the newest tick's coarse row)."""
+        step at a time, links >= lead first; written into ``out`` as it goes (the newest
+        tick's coarse row, from which a contact's first tick answers at once)."""
         cost = np.full(len(pts.link), np.inf) if out is None else out
         cost.fill(np.inf)
-        chunks = self._chunks(pts, first, len(stack[2]))
+        chunks = self._chunks(pts, first, len(stack[2]), lead)
         for k, pieces in enumerate(chunks):
             part = self._costs(pts, stack, pieces)
             j = 0
             for _, s in pieces:
                 cost[s] = part[:, j: j + s.stop - s.start].mean(axis=0)
                 j += s.stop - s.start
-            if out is not None and self._count == 1:  # a contact's first tick: answer as it goes
+            if out is not None and self._count == 1:
                 self._provisional(cost, (k + 1) / len(chunks))
             yield
         return cost
@@ -482,12 +492,14 @@ class ResidualLocalizer:
         if not isinstance(state, ModelState):
             raise InputError(f"state must be the tick's ModelState, got {type(state).__name__}")
         r = vector(residual, self.robot.n, "residual")
-        first = max(1, self.robot.link_index(link) - self.slack)
+        isolated = self.robot.link_index(link)
+        first = max(1, isolated - self.slack)
         if self._ticks and first < self._ticks[-1].first:
             self.reset()  # a more proximal link than the evidence was gathered for
         start = self._units
         if self._calls % self.stride == 0:
             tick = self._tick(state, r, first)
+            tick.isolated = isolated
             self._units += TICK_UNITS
             if self._idle:
                 self._add(tick)
@@ -517,7 +529,7 @@ class ResidualLocalizer:
     def _steps(self) -> Iterator[None]:
         """The work of a new tick: its coarse scores a step at a time, then the search."""
         tick = self._ticks[-1]
-        yield from self._scan(self.coarse, _stack([tick]), tick.first, self._coarse_cost[self._slot])
+        yield from self._scan(self.coarse, _stack([tick]), tick.first, self._coarse_cost[self._slot], tick.isolated)
         yield from self._search()
 
     def _provisional(self, cost: Array, share: float) -> None:
