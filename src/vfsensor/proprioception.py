@@ -617,7 +617,7 @@ class ResidualLocalizer:
             best_cost = min(float(self._costs(best, self._ring()).mean()), float(fine_cost[k]))
             yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
-        spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3)
+        spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
         dof = max(self.robot.n - 3, 1)
         single = ([(best, spread)], best_cost, float(np.sqrt(best_cost)) * self.std_mean,
                   bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)))
@@ -634,12 +634,20 @@ class ResidualLocalizer:
         self._result, self._cost, self._fit, self._explained = outcome
 
     def _spread(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
-                fine_cost: Array, unknowns: int) -> float:
+                fine_cost: Array, unknowns: int, seeds: list[int]) -> float:
         """The distance from ``best`` to the farthest scored point that fits as well within the
-        noise (``_margin``); a coarse one stands for the patch around it (half the spacing more)."""
+        noise (``_margin``). A coarse point stands for the patch around it: it counts half the
+        spacing farther, and fits if it is within the margin plus what the coarse spacing
+        alone costs, measured at the seeds (a seed's cost less the best fine sample's around
+        it): where the set that fits is thinner than the spacing, coarse points miss it."""
         margin = best_cost + self._margin(best_cost, unknowns)
+        spacing_cost = 0.0
+        for seed in seeds:
+            around = np.searchsorted(fine_idx, self.neighbours[seed])  # fine_idx is sorted
+            if len(around):
+                spacing_cost = max(spacing_cost, float(coarse[seed] - fine_cost[around].min()))
         here = self._world(best, [0])[0]
-        c = np.flatnonzero(coarse <= margin)
+        c = np.flatnonzero(coarse <= margin + spacing_cost)
         far = np.linalg.norm(self._world(self.coarse, c) - here, axis=1) + self.spacing / 2
         f = fine_idx[fine_cost <= margin]
         near = np.linalg.norm(self._world(self.fine, f) - here, axis=1)
