@@ -166,16 +166,17 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     loc.reset()
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}
-    times, tick_times, first_times, units, found = [], [], [], [], []
+    times, cpu, tick_times, first_times, units, found = [], [], [], [], [], []
     for k in range(len(t)):
         det = detector.update(t[k], r[k])
         if t[k] < PUSH_START + RAMP or not det.contact or det.link is None:
             continue
         first, adds, before = loc._calls == 0, loc._calls % loc.stride == 0, loc.evaluations
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         found = loc.update(states[k], r[k] - detector.bias, det.link)
         dt = time.perf_counter() - t0
         times.append(dt)
+        cpu.append(time.thread_time() - c0)
         units.append(loc.evaluations - before)
         if adds:
             tick_times.append(dt)
@@ -199,7 +200,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
                   "force_error": float(np.linalg.norm(best.force - truth_force) / np.linalg.norm(truth_force)),
                   "sum_force_error": float(np.linalg.norm(total - truth_force) / np.linalg.norm(truth_force)),
                   "within_spread": bool(error <= best.spread + loc.fine_spacing),
-                  "times": times, "tick_times": tick_times, "first_times": first_times, "units": max(units)}
+                  "times": times, "cpu": cpu, "tick_times": tick_times, "first_times": first_times, "units": max(units)}
 
 
 def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tuple[Array, Array, Array]:
@@ -295,8 +296,12 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     times = [t for c in cases for t in c.get("times", [])]
     ticks = [t for c in cases for t in c.get("tick_times", [])]
     firsts = [t for c in cases for t in c.get("first_times", [])]
+    cpu = [t for c in cases for t in c.get("cpu", [])]
     table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99)),
                                1e6 * float(np.max(times))]
+    # the thread's CPU time: what the calls cost, without the waits a loaded host adds
+    table["cpu_update_us"] = [1e6 * float(np.median(cpu)), 1e6 * float(np.percentile(cpu, 99)),
+                              1e6 * float(np.max(cpu))]
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
     table["time_evidence_tick_us"] = [1e6 * float(np.median(ticks)), 1e6 * float(np.percentile(ticks, 99))]
     table["units_per_call_max"] = max(c.get("units", 0) for c in cases)
@@ -327,6 +332,9 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                  f" calls adding a tick: median {table['time_evidence_tick_us'][0]:.0f} us, "
                  f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call: "
                  f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} units a call")
+    c = table["cpu_update_us"]
+    lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
+                 f"max {c[2]:.0f} us")
     fc = table["first_call"]
     if fc["error_mm"] is not None:
         lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
@@ -375,7 +383,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               "load_average_1min": [load, os.getloadavg()[0]],  # at the start and the end: timings move with it
               "table": table,
               "forces": {k: {kk: vv for kk, vv in v.items() if kk != "times"} for k, v in forces.items()},
-              "cases": [{k: v for k, v in c.items() if k not in ("times", "tick_times", "first_times")} for c in cases]}
+              "cases": [{k: v for k, v in c.items() if k not in ("times", "cpu", "tick_times", "first_times")}
+                        for c in cases]}
     if args.json is not None:  # one entry per arm: the file keeps the other arms' runs
         store = json.loads(args.json.read_text()) if args.json.exists() else {}
         store[args.robot] = result

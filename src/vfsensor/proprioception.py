@@ -82,6 +82,7 @@ EXPLAINED_SIGMAS = 4.0  # a misfit within dof + 4 sqrt(2 dof) (chi-square units)
 SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides
 SEED_LINKS = 3  # the best of each of this many links
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
+NEIGHBOURHOOD = 1.2  # fine samples within this many coarse spacings of a coarse one are its neighbours
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
 # A second contact is searched only when one point's misfit exceeds this many times what noise
 # explains: on a moving arm, model and observer-lag errors leave one true contact a misfit of
@@ -91,16 +92,18 @@ PAIR_MISFIT = 5.0
 REFINE_TICKS = 8  # ticks of the window the continuous refinement is scored on
 PAIR_TICKS = 8  # ticks of the window a pair is scored on
 PAIR_PERIOD = 4  # a pair found is searched again every this many new ticks
-PAIR_COARSE_TICKS = 3  # newest ticks the coarse search for a second contact scores
+PAIR_COARSE_TICKS = 1  # newest ticks the coarse search for a second contact scores
 REGULARIZATION = 1e-9  # of H, relative to its trace: above the rounding of the features
 # Real time. Work is counted in units of one candidate point scored at one tick, plus OVERHEAD
-# for each batch scored (what numpy's per-call costs amount to) and TICK_UNITS for building a
-# tick; the search is cut into steps of at most STEP units, and a call of ``update`` runs
-# steps while BUDGET allows, so that no call (a contact's first included) does more.
-STEP = 600
-BUDGET = 900
+# for each batch scored (what numpy's per-call costs amount to), TICK_UNITS for building a
+# tick and BOOKKEEPING for the search's other steps; the search is cut into steps of at most
+# STEP units, and a call of ``update`` runs steps while BUDGET allows, so that no call (a
+# contact's first included) does more.
+STEP = 400
+BUDGET = 600
 OVERHEAD = 150
 TICK_UNITS = 100
+BOOKKEEPING = 300  # the search's other work between batches (seeds, neighbours, the spread)
 PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's first answer's spread covers
 _DONE = object()  # what next() gives when a search has no step left
 _SYM = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])  # the 6 entries (00, 11, 22, 01, 02, 12) of a symmetric 3 x 3
@@ -343,7 +346,7 @@ class ResidualLocalizer:
         if not len(self.coarse.link):
             raise InputError(f"robot {self.robot.name} has no collision geometry to locate contacts on")
         # fine samples around each coarse one (same link), for the local search
-        radius = 1.2 * spacing
+        radius = NEIGHBOURHOOD * spacing
         self.neighbours: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         for i in range(n + 1):
             fine_idx = np.flatnonzero(self.fine.link == i)
@@ -606,6 +609,8 @@ class ResidualLocalizer:
             self._result = []
             return
         fine_idx = np.unique(np.concatenate([self.neighbours[s] for s in seeds]))
+        self._units += BOOKKEEPING
+        yield
         fine_cost = (yield from self._fine_costs(fine_idx)) if len(fine_idx) else np.zeros(0)
         k = int(np.argmin(fine_cost)) if len(fine_idx) else -1
         if k < 0 or coarse.min() < fine_cost[k]:
@@ -618,6 +623,7 @@ class ResidualLocalizer:
             yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
         spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
+        self._units += BOOKKEEPING
         dof = max(self.robot.n - 3, 1)
         single = ([(best, spread)], best_cost, float(np.sqrt(best_cost)) * self.std_mean,
                   bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)))
@@ -625,6 +631,7 @@ class ResidualLocalizer:
         threshold = dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)
         if self.max_contacts == 2 and best_cost > PAIR_MISFIT * threshold:
             if self._pair_state is None or self._count % PAIR_PERIOD == 0 or self.stride == 1:
+                yield
                 pair = yield from self._pair(best)
                 self._pair_state = pair if pair is not None and pair[1] < PAIR_GAIN * best_cost else None
             if self._pair_state is not None:  # the pair found lately stands until searched again
@@ -636,19 +643,22 @@ class ResidualLocalizer:
     def _spread(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
                 fine_cost: Array, unknowns: int, seeds: list[int]) -> float:
         """The distance from ``best`` to the farthest scored point that fits as well within the
-        noise (``_margin``). A coarse point stands for the patch around it: it counts half the
-        spacing farther, and fits if it is within the margin plus what the coarse spacing
-        alone costs, measured at the seeds (a seed's cost less the best fine sample's around
-        it): where the set that fits is thinner than the spacing, coarse points miss it."""
+        noise (``_margin``). Around the seeds the fine samples decide; elsewhere a coarse point
+        stands for the patch around it: it counts half the spacing farther, and fits if it is
+        within the margin plus what the coarse spacing alone costs, measured at the seeds (a
+        seed's cost less the best fine sample's around it, the median of the seeds): where the
+        set that fits is thinner than the spacing, coarse points miss it."""
         margin = best_cost + self._margin(best_cost, unknowns)
-        spacing_cost = 0.0
-        for seed in seeds:
-            around = np.searchsorted(fine_idx, self.neighbours[seed])  # fine_idx is sorted
-            if len(around):
-                spacing_cost = max(spacing_cost, float(coarse[seed] - fine_cost[around].min()))
+        excess = [float(coarse[s] - fine_cost[np.searchsorted(fine_idx, self.neighbours[s])].min())
+                  for s in seeds if len(self.neighbours[s])]  # (fine_idx is sorted)
+        world = self._world(self.coarse, np.arange(len(coarse)))
+        searched = np.zeros(len(coarse), dtype=bool)
+        for s in seeds:  # the patches the fine samples covered
+            searched |= (self.coarse.link == self.coarse.link[s]) & (
+                np.linalg.norm(world - world[s], axis=1) < NEIGHBOURHOOD * self.spacing)
+        fits = coarse <= margin + max(float(np.median(excess)) if excess else 0.0, 0.0)
         here = self._world(best, [0])[0]
-        c = np.flatnonzero(coarse <= margin + spacing_cost)
-        far = np.linalg.norm(self._world(self.coarse, c) - here, axis=1) + self.spacing / 2
+        far = np.linalg.norm(world[fits & ~searched] - here, axis=1) + self.spacing / 2
         f = fine_idx[fine_cost <= margin]
         near = np.linalg.norm(self._world(self.fine, f) - here, axis=1)
         return float(max(np.max(far, initial=0.0), np.max(near, initial=0.0)))
