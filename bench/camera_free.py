@@ -182,6 +182,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
             tick_times.append(dt)
         if first:  # the contact's first call: a provisional answer, the search goes on
             first_times.append(dt)
+            out["first_cpu"] = cpu[-1]
             truth = np.array([rec.array(f"f1_p{a}")[k] for a in "xyz"])
             out["first_answer"] = bool(found)
             if found:
@@ -303,6 +304,8 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     table["cpu_update_us"] = [1e6 * float(np.median(cpu)), 1e6 * float(np.percentile(cpu, 99)),
                               1e6 * float(np.max(cpu))]
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
+    first_cpu = [c["first_cpu"] for c in cases if "first_cpu" in c]
+    table["cpu_first_call_us"] = [1e6 * float(np.median(first_cpu)), 1e6 * float(np.max(first_cpu))]
     table["time_evidence_tick_us"] = [1e6 * float(np.median(ticks)), 1e6 * float(np.percentile(ticks, 99))]
     table["units_per_call_max"] = max(c.get("units", 0) for c in cases)
     answered = [c for c in cases if "first_error" in c]
@@ -334,7 +337,8 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                  f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} units a call")
     c = table["cpu_update_us"]
     lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
-                 f"max {c[2]:.0f} us")
+                 f"max {c[2]:.0f} us; a contact's first call: median {table['cpu_first_call_us'][0]:.0f} us, "
+                 f"max {table['cpu_first_call_us'][1]:.0f} us")
     fc = table["first_call"]
     if fc["error_mm"] is not None:
         lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
