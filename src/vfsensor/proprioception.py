@@ -105,6 +105,11 @@ OVERHEAD = 150
 TICK_UNITS = 100
 BOOKKEEPING = 300  # the search's other work between batches (seeds, neighbours, the spread)
 PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's first answer's spread covers
+# H's entries (00, 11, 22, 01, 02, 12) = (a, d, f, p, q, e); the adjugate's, in the same order,
+# are d f - e e, a f - q q, a d - p p, q e - p f, p e - q d, p q - a e: these products
+_COFACTOR = (np.array([1, 5, 0, 4, 0, 3, 4, 3, 3, 4, 3, 0]), np.array([2, 5, 2, 4, 1, 3, 5, 2, 5, 1, 4, 5]))
+_FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])  # the 3 x 3 from the 6 entries
+_DIAGONAL = np.array([1.0, 1, 1, 0, 0, 0])[:, None]
 _DONE = object()  # what next() gives when a search has no step left
 _SYM = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])  # the 6 entries (00, 11, 22, 01, 02, 12) of a symmetric 3 x 3
 
@@ -226,37 +231,38 @@ def _skew_b(lever: Array) -> Array:
     return B
 
 
-def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array) -> Array:
+def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array, den: Array) -> Array:
     """min_F rr - 2 b.F + F^T H F over the friction cone, per candidate, in the point's frame
     (inward normal, t1, t2), where the cone is |F_t| <= mu F_n.
 
     Args:
         H: (6, N) entries (00, 11, 22, 01, 02, 12) of the symmetric normal matrices;
         b: (3, N); rr: r^T W^2 r, scalar or (N,); friction: mu;
-        edges: (K, 3) the cone's boundary rays d_k = (1, mu cos phi_k, mu sin phi_k).
+        edges: (K, 3) the cone's boundary rays d_k = (1, mu cos phi_k, mu sin phi_k);
+        den: (K, 6) d_k^T H d_k as a linear map of H's entries (``_ray_forms``).
 
     Returns:
         cost (N,) (chi-square units).
     """
-    h00, h11, h22, h01, h02, h12 = H
     # a hair of regularization, so that points with fewer than 3 informative joints solve too
-    eps = REGULARIZATION * (h00 + h11 + h22) + 1e-300
-    a, d, f = h00 + eps, h11 + eps, h22 + eps
-    A, B, C = d * f - h12 * h12, h02 * h12 - h01 * f, h01 * h12 - h02 * d
-    D, E, G = a * f - h02 * h02, h01 * h02 - a * h12, a * d - h01 * h01
-    det = a * A + h01 * B + h02 * C
+    Hr = H + (REGULARIZATION * H[:3].sum(axis=0) + 1e-300) * _DIAGONAL
+    X = Hr[_COFACTOR[0]] * Hr[_COFACTOR[1]]
+    cof = X[0::2] - X[1::2]  # the adjugate's 6 entries, in H's order
+    det = (Hr[[0, 3, 4]] * cof[[0, 3, 4]]).sum(axis=0)
     det = np.where(np.abs(det) > 1e-300, det, np.inf)  # no information at all: F = 0
-    x, y, z = b
-    fn, f1, f2 = (A * x + B * y + C * z) / det, (B * x + D * y + E * z) / det, (C * x + E * y + G * z) / det
-    cost = rr - (x * fn + y * f1 + z * f2)
-    out = np.hypot(f1, f2) > friction * fn + 1e-9 * (np.abs(fn) + np.abs(f1) + np.abs(f2))
+    F = (cof[_FULL] * b[None]).sum(axis=1) / det
+    cost = rr - (b * F).sum(axis=0)
+    out = np.hypot(F[1], F[2]) > friction * F[0] + 1e-9 * np.abs(F).sum(axis=0)
     if np.any(out):  # the best on the cone's boundary: the best ray s d_k, s = d.b / d^T H d
-        num = edges @ b  # (K, N)
-        c, s = edges[:, 1:2], edges[:, 2:3]
-        den = np.hstack([np.ones_like(c), c * c, s * s, 2 * c, 2 * s, 2 * c * s]) @ np.stack([a, d, f, h01, h02, h12])
-        gain = np.square(np.maximum(num, 0.0)) / den
+        gain = np.square(np.maximum(edges @ b, 0.0)) / (den @ Hr)  # (K, N)
         cost = np.where(out, rr - gain.max(axis=0), cost)
     return np.maximum(cost, 0.0)
+
+
+def _ray_forms(edges: Array) -> Array:
+    """(K, 6): d^T H d = row . (H00, H11, H22, H01, H02, H12) for the rays d = (1, c, s)."""
+    c, s = edges[:, 1], edges[:, 2]
+    return np.column_stack([np.ones_like(c), c * c, s * s, 2 * c, 2 * s, 2 * c * s])
 
 
 def _make_tick(first: int, Jw: Array, rw: Array, R: Array, o: Array) -> _Tick:
@@ -339,6 +345,7 @@ class ResidualLocalizer:
         self.spacing, self.fine_spacing = spacing, fine_spacing
         phi = 2 * np.pi * np.arange(rays) / rays
         self._edges = np.column_stack([np.ones(rays), self.friction * np.cos(phi), self.friction * np.sin(phi)])
+        self._den = _ray_forms(self._edges)
         # coarse candidates shuffled within each link (seeded): any share of a link's slice is
         # spread over the link, so the first steps of a contact's first tick see all of it
         self.coarse = self._points(spacing, np.random.default_rng(0))
@@ -421,22 +428,28 @@ class ResidualLocalizer:
         are two matrix products."""
         P, g, rr, first = stack
         T = len(rr)
-        H, b, link = [], [], []
+        H, b, links, sizes = [], [], [], []
         for i, part in pts.spans.items() if pieces is None else pieces:
             m = part.stop - part.start
             if m > 0:
-                Pi = P[:, i].reshape(T, 10, 6).transpose(1, 2, 0).reshape(10, 6 * T)
-                H.append(np.matmul(pts.O[part], (pts.phi[part] @ Pi).reshape(m, 6, T)))
-                b.append((pts.Y[part].reshape(3 * m, 6) @ g[:, i].T).reshape(m, 3, T))
-                link.append(np.full(m, i))
+                if T == 1:  # one tick (the coarse scans): matrix-vector products
+                    H.append(np.matmul(pts.O[part], (pts.phi[part] @ P[0, i].reshape(10, 6))[..., None]))
+                    b.append(pts.Y[part] @ g[0, i])
+                else:
+                    Pi = P[:, i].reshape(T, 10, 6).transpose(1, 2, 0).reshape(10, 6 * T)
+                    H.append(np.matmul(pts.O[part], (pts.phi[part] @ Pi).reshape(m, 6, T)))
+                    b.append((pts.Y[part].reshape(3 * m, 6) @ g[:, i].T).reshape(m, 3, T))
+                links.append(i)
+                sizes.append(m)
         if not H:
             return np.zeros((T, 0))
-        M = sum(len(k) for k in link)
-        cost = _cone_fit(np.concatenate(H).transpose(1, 0, 2).reshape(6, M * T),
-                            np.concatenate(b).transpose(1, 0, 2).reshape(3, M * T), np.tile(rr, M),
-                            self.friction, self._edges)
-        cost = cost.reshape(M, T)
-        cost[np.concatenate(link)[:, None] < first[None, :]] = np.inf
+        M = sum(sizes)
+        Hs, bs = np.concatenate(H), np.concatenate(b)
+        cost = _cone_fit(Hs.reshape(M, 6, T).transpose(1, 0, 2).reshape(6, M * T),
+                         bs.reshape(M, 3, T).transpose(1, 0, 2).reshape(3, M * T), rr[0] if T == 1 else np.tile(rr, M),
+                         self.friction, self._edges, self._den).reshape(M, T)
+        if min(links) < first.max():  # links some tick's isolation excludes
+            cost[np.repeat(links, sizes)[:, None] < first[None, :]] = np.inf
         self.evaluations += cost.size
         self._units += cost.size + OVERHEAD
         return cost.T
@@ -767,7 +780,10 @@ class ResidualLocalizer:
             Ap = A @ R @ frame.T  # the force in the point's frame, where the cone is
             H = Ap.T @ Ap + np.eye(3) / self.force_scale**2  # the prior of estimate_forces' "map"
             b = Ap.T @ rw
-            F = np.linalg.solve(H, b)
+            h = H[_SYM]
+            X = h[_COFACTOR[0]] * h[_COFACTOR[1]]
+            cof = X[0::2] - X[1::2]
+            F = cof[_FULL] @ b / float(h[[0, 3, 4]] @ cof[[0, 3, 4]])  # H > 0 (the prior): Cramer's rule
             if np.hypot(F[1], F[2]) > self.friction * F[0]:  # outside the cone: its best ray (as _cone_fit)
                 num, den = self._edges @ b, np.einsum("ki,ij,kj->k", self._edges, H, self._edges)
                 k = int(np.argmax(np.square(np.maximum(num, 0.0)) / den))
