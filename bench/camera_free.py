@@ -158,11 +158,11 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     rec = _simulate(true_model, q0, link, point, force, moving, noise, duration, seed)
     t, r, states, detector = _observe(rec, model)
     std = np.maximum(detector.noise_std, STD_FLOOR)
-    key = (robot_name, noise, tuple(np.round(std, 4)))
-    if key not in localizer:
+    if robot_name not in localizer:  # built once, as the sensor builds it (the model error is dynamics only)
         localizer.clear()
-        localizer[key] = ResidualLocalizer(model, residual_std=std)
-    loc: ResidualLocalizer = localizer[key]
+        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std)
+    loc: ResidualLocalizer = localizer[robot_name]
+    loc.set_noise(std)  # the tare's noise level, as the sensor sets it
     loc.reset()
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}

@@ -394,10 +394,11 @@ class ResidualLocalizer:
         """Forget the evidence: call when a contact ends (cheap: the buffers are kept)."""
         n, W = self.robot.n, self.window
         if not hasattr(self, "_P"):  # the ring buffers, allocated once
-            self._P, self._g = np.zeros((W, n + 1, 60)), np.zeros((W, n + 1, 6))
+            # (np.full writes them: no page is first touched at a contact)
+            self._P, self._g = np.full((W, n + 1, 60), 0.0), np.full((W, n + 1, 6), 0.0)
             self._rr, self._first = np.zeros(W), np.zeros(W, dtype=np.intp)
-            self._coarse_cost = np.zeros((W, len(self.coarse.link)))  # per-tick costs, by ring slot
-            self._fine_cost = np.zeros((W, len(self.fine.link)))  # per-tick costs, when scored
+            self._coarse_cost = np.full((W, len(self.coarse.link)), np.inf)  # per-tick costs, by ring slot
+            self._fine_cost = np.full((W, len(self.fine.link)), np.inf)  # per-tick costs, when scored
             self._upto = np.zeros(len(self.fine.link), dtype=np.intp)  # the tick count scored up to
         self._upto.fill(-1)
         self._ticks: list[_Tick] = []  # the window's ticks, oldest first
