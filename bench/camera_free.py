@@ -1,6 +1,8 @@
 """Camera-free contact localization and force estimation, scored against MuJoCo.
 
 ``python bench/camera_free.py [--robot lwr4] [--cases 4] [--seed 0] [--quick] [--json OUT.json]``
+(``--json`` adds the run to the file under the arm's name: bench/camera_free_results.json
+holds one run per arm.)
 
 For every link from 3 to n, ``--cases`` pushes of 10-50 N at seeded random points of the
 link's outer surface (``vfsensor.sim.sampling.surface_points``), the force fixed in the link's
@@ -17,14 +19,17 @@ F^ from ``estimate_forces`` with the true point at every tick, noise-aware (``"m
 paper's damped least squares (``"damped"``); RMS error over the push in % of |F|, and the
 smallest singular value of J^T seen.
 
-Time per call of ``ResidualLocalizer.update`` (every call; and the calls that add a tick of
-evidence) and per ``estimate_forces``: median and p99.
+Time per call of ``ResidualLocalizer.update`` (every call: median, p99, max; the calls that
+add a tick of evidence; a contact's first call) and per ``estimate_forces``; the most work
+units (candidates scored at a tick) of one call; the first call's answer (error, spread).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -87,6 +92,16 @@ class LinkForce(PointForce):
         return {f"f1_{a}": float(v) for a, v in zip("xyz", f)} | {f"f1_p{a}": float(v) for a, v in zip("xyz", p)}
 
 
+_MODELS: dict[str, RobotModel] = {}
+
+
+def _model(name: str) -> RobotModel:
+    """One true model per arm for the whole run (its surface samples are built once)."""
+    if name not in _MODELS:
+        _MODELS[name] = RobotModel(name)
+    return _MODELS[name]
+
+
 def _trajectory(robot: RobotModel, q0: Array, moving: bool, amplitude: float = MOTION_AMPLITUDE) -> Any:
     phase = np.arange(robot.n) * 0.7
     return (sinusoids(q0, amplitude, MOTION_FREQUENCY * (1 + 0.1 * np.arange(robot.n)), phase)
@@ -136,36 +151,43 @@ def _observe(rec: Any, model: RobotModel, gain: float = 50.0) -> tuple[Array, Ar
 def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, localizer: dict,
              duration: float) -> dict[str, Any]:
     """One push: localization and force at the end of it, and the localizer's call times."""
-    true_model = RobotModel(robot_name)
+    true_model = _model(robot_name)
     model = true_model.perturbed(seed) if noise else true_model
     rng = np.random.default_rng(seed)
     q0, point, _, force = _case(true_model, link, rng, moving)
     rec = _simulate(true_model, q0, link, point, force, moving, noise, duration, seed)
     t, r, states, detector = _observe(rec, model)
     std = np.maximum(detector.noise_std, STD_FLOOR)
-    key = (robot_name, noise, tuple(np.round(std, 4)))
-    if key not in localizer:
+    if robot_name not in localizer:  # built once, as the sensor builds it (the model error is dynamics only)
         localizer.clear()
-        localizer[key] = ResidualLocalizer(model, residual_std=std)
-    loc: ResidualLocalizer = localizer[key]
+        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std)
+    loc: ResidualLocalizer = localizer[robot_name]
+    loc.set_noise(std)  # the tare's noise level, as the sensor sets it
     loc.reset()
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}
-    times, tick_times, first_times, found = [], [], [], []
+    times, cpu, tick_times, first_times, units, found = [], [], [], [], [], []
     for k in range(len(t)):
         det = detector.update(t[k], r[k])
         if t[k] < PUSH_START + RAMP or not det.contact or det.link is None:
             continue
-        adds = loc._calls % loc.stride == 0
-        t0 = time.perf_counter()
+        first, adds, before = loc._calls == 0, loc._calls % loc.stride == 0, loc.evaluations
+        t0, c0 = time.perf_counter(), time.thread_time()
         found = loc.update(states[k], r[k] - detector.bias, det.link)
         dt = time.perf_counter() - t0
-        if loc._count == 1 and adds:
-            first_times.append(dt)  # the contact's first call: the whole search at once
-        else:
-            times.append(dt)
-            if adds:
-                tick_times.append(dt)
+        times.append(dt)
+        cpu.append(time.thread_time() - c0)
+        units.append(loc.evaluations - before)
+        if adds:
+            tick_times.append(dt)
+        if first:  # the contact's first call: a provisional answer, the search goes on
+            first_times.append(dt)
+            out["first_cpu"] = cpu[-1]
+            truth = np.array([rec.array(f"f1_p{a}")[k] for a in "xyz"])
+            out["first_answer"] = bool(found)
+            if found:
+                err = float(np.linalg.norm(found[0].point - truth))
+                out["first_error"], out["first_within_spread"] = err, bool(err <= found[0].spread + loc.fine_spacing)
         out["isolated"] = det.link
     if not found:
         return out | {"detected": False}
@@ -179,7 +201,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
                   "force_error": float(np.linalg.norm(best.force - truth_force) / np.linalg.norm(truth_force)),
                   "sum_force_error": float(np.linalg.norm(total - truth_force) / np.linalg.norm(truth_force)),
                   "within_spread": bool(error <= best.spread + loc.fine_spacing),
-                  "times": times, "tick_times": tick_times, "first_times": first_times}
+                  "times": times, "cpu": cpu, "tick_times": tick_times, "first_times": first_times, "units": max(units)}
 
 
 def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tuple[Array, Array, Array]:
@@ -207,7 +229,7 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
     noise-aware vs damped estimates, RMS error over the ticks with 0.9 mm <= s_min < 5 mm
     (the range of the issue) in % of |F|; also with MuJoCo's exact external torque in place
     of the residual (what the estimator alone does)."""
-    true_model = RobotModel(robot_name)
+    true_model = _model(robot_name)
     methods = ("map", "damped", "map_exact_torque")
     errors: dict[str, list[float]] = {m: [] for m in methods}
     s_min, est_times = [], []
@@ -275,16 +297,30 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     times = [t for c in cases for t in c.get("times", [])]
     ticks = [t for c in cases for t in c.get("tick_times", [])]
     firsts = [t for c in cases for t in c.get("first_times", [])]
+    cpu = [t for c in cases for t in c.get("cpu", [])]
+    table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99)),
+                               1e6 * float(np.max(times))]
+    # the thread's CPU time: what the calls cost, without the waits a loaded host adds
+    table["cpu_update_us"] = [1e6 * float(np.median(cpu)), 1e6 * float(np.percentile(cpu, 99)),
+                              1e6 * float(np.max(cpu))]
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
-    table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99))]
+    first_cpu = [c["first_cpu"] for c in cases if "first_cpu" in c]
+    table["cpu_first_call_us"] = [1e6 * float(np.median(first_cpu)), 1e6 * float(np.max(first_cpu))]
     table["time_evidence_tick_us"] = [1e6 * float(np.median(ticks)), 1e6 * float(np.percentile(ticks, 99))]
+    table["units_per_call_max"] = max(c.get("units", 0) for c in cases)
+    answered = [c for c in cases if "first_error" in c]
+    errors = [c["first_error"] for c in answered]
+    table["first_call"] = {"answered": float(np.mean([c.get("first_answer", False) for c in cases if "isolated" in c])),
+                           "error_mm": 1e3 * float(np.median(errors)) if answered else None,
+                           "within_spread": float(np.mean([c["first_within_spread"] for c in answered]))
+                           if answered else None}
     return table
 
 
 def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
     lines = []
     for name, group in table.items():
-        if not isinstance(group, dict):
+        if not isinstance(group, dict) or "links" not in group:
             continue
         coverage = group["coverage_unpinned"]
         lines.append(f"{name}: (missed {group['missed']}; truth within spread where not pinned (> 2 cm): "
@@ -294,11 +330,19 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
             lines.append(f"  {link:>4} {row['cases']:>2}  {row['error_mm'][0]:8.1f} {row['error_mm'][1]:8.1f}"
                          f"       {row['force_pct'][0]:7.1f} {row['force_pct'][1]:7.1f}      {row['spread_mm']:7.1f}"
                          f"     {row['within_spread']:.2f}       {row['link_right']:.2f}")
-    lines.append(f"localizer update: median {table['time_update_us'][0]:.0f} us, "
-                 f"p99 {table['time_update_us'][1]:.0f} us;"
+    t, f1 = table["time_update_us"], table["time_first_call_us"]
+    lines.append(f"localizer update, every call: median {t[0]:.0f} us, p99 {t[1]:.0f} us, max {t[2]:.0f} us;"
                  f" calls adding a tick: median {table['time_evidence_tick_us'][0]:.0f} us, "
-                 f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call (whole search): "
-                 f"median {table['time_first_call_us'][0]:.0f} us, max {table['time_first_call_us'][1]:.0f} us")
+                 f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call: "
+                 f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} units a call")
+    c = table["cpu_update_us"]
+    lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
+                 f"max {c[2]:.0f} us; a contact's first call: median {table['cpu_first_call_us'][0]:.0f} us, "
+                 f"max {table['cpu_first_call_us'][1]:.0f} us")
+    fc = table["first_call"]
+    if fc["error_mm"] is not None:
+        lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
+                     f"{fc['error_mm']:.1f} mm, truth within the spread in {100 * fc['within_spread']:.0f} %")
     for noise, f in forces.items():
         if not f["rms_error_pct_map"]:
             lines.append(f"force near singular configurations, {noise}: no case on this arm")
@@ -321,6 +365,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--quick", action="store_true", help="a smoke test: one case on two links")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
     robot = RobotModel(args.robot)
     duration = 0.8 if args.quick else 1.2
     links = [robot.n - 1, robot.n] if args.quick else list(range(3, robot.n + 1))
@@ -338,11 +383,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     forces = {label: force_near_singular(args.robot, seeds, noise, duration)
               for label, noise in (("noise-free", False), ("realistic", True))}
     print(format_summary(table, forces))
-    result = {"table": table,
+    result = {"command": "python bench/camera_free.py " + " ".join(sys.argv[1:] if argv is None else argv),
+              "load_average_1min": [load, os.getloadavg()[0]],  # at the start and the end: timings move with it
+              "table": table,
               "forces": {k: {kk: vv for kk, vv in v.items() if kk != "times"} for k, v in forces.items()},
-              "cases": [{k: v for k, v in c.items() if k not in ("times", "tick_times", "first_times")} for c in cases]}
-    if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2, default=float))
+              "cases": [{k: v for k, v in c.items() if k not in ("times", "cpu", "tick_times", "first_times")}
+                        for c in cases]}
+    if args.json is not None:  # one entry per arm: the file keeps the other arms' runs
+        store = json.loads(args.json.read_text()) if args.json.exists() else {}
+        store[args.robot] = result
+        args.json.write_text(json.dumps(store, indent=1, default=float))
     return result
 
 
