@@ -187,7 +187,9 @@ def test_camera_free_localizer_covers_meshes() -> None:
     point = state.to_world(6, pts[k])
     force = -15.0 * state.rotations[6] @ normals[k]
     r = state.contact_jacobian(6, point).T @ force
-    found = ResidualLocalizer(robot, residual_std=0.02).update(state, r, 6)
+    localizer = ResidualLocalizer(robot, residual_std=0.02)
+    for _ in range(20):  # real time: the search goes on over the calls after a contact's first
+        found = localizer.update(state, r, 6)
     assert len(found) == 1 and found[0].explained
     c = found[0]
     assert np.linalg.norm(c.point - point) <= max(c.spread, 0.005)  # the truth within what fits

@@ -370,10 +370,8 @@ class ForceEstimator:
         values = s.tolist()  # a few floats: cheaper in Python than as NumPy scalars
         s_max, s_min = (values[0], values[-1]) if values else (0.0, 0.0)
         tolerance = self.rule.rank_tolerance * s_max
-        if s_min > tolerance and len(values) == m:
-            rank = m
-        else:
-            rank = sum(v > tolerance for v in values) if s_max > 0 else 0
+        full_rank = s_min > tolerance and len(values) == m
+        rank = m if full_rank else sum(v > tolerance for v in values) if s_max > 0 else 0
         lam = self.lam if self.lam is not None else self.rule.damping(values[rank - 1]) if rank else 0.0
         s_kept = s[:rank] if rank < len(values) else s
         inv = s_kept / (s_kept * s_kept + lam * lam)
