@@ -347,6 +347,12 @@ class ForceEstimator:
         self.lam = sigma / force_scale if method == "map" else None
         self._svd: Any = None  # LAPACK's SVD, imported on first use: a residual-only run needs no SciPy
 
+    def prepare(self) -> None:
+        """Load LAPACK now (SciPy's import takes about 0.1 s), so that no estimate stalls on it."""
+        from scipy.linalg.lapack import dgesdd
+
+        self._svd = dgesdd
+
     def estimate(self, state: ModelState, r: Array, contacts: Sequence[ContactPoint]) -> ForceEstimate:
         """The estimate for contacts already checked (``ContactPoint`` with an int link in
         1..n and a finite (3,) float point) and a finite (n,) residual r [Nm]."""
@@ -361,9 +367,7 @@ class ForceEstimator:
         # LAPACK's divide-and-conquer SVD called directly (numpy's wrapper costs twice the
         # decomposition of so small a matrix); thin unless the null space is needed (m > n)
         if self._svd is None:
-            from scipy.linalg.lapack import dgesdd
-
-            self._svd = dgesdd
+            self.prepare()
         U, s, Vt, info = self._svd(A, compute_uv=1, full_matrices=int(m > n))
         if info != 0:
             U, s, Vt = np.linalg.svd(A, full_matrices=m > n)

@@ -190,6 +190,7 @@ class VirtualForceSensor:
         if method not in ("map", "damped"):
             raise InputError(f"method must be 'map' or 'damped', got {method!r}")
         self.method, self.force_scale = method, scalar(force_scale, "force_scale [N]", 0.0, strict=True)
+        self._given: list[tuple[int, Array, Array | None]] = []  # (link, point, q at which it is given)
         self.residual_std = DEFAULT_RESIDUAL_STD if residual_std is None else residual_std
         if locate:  # the camera-free localizer, built now: no stall at the first contact
             from vfsensor.proprioception import ResidualLocalizer
@@ -198,7 +199,6 @@ class VirtualForceSensor:
                                               force_scale=self.force_scale)
         self.max_gap = scalar(max_gap, "max_gap [s]", 0.0, strict=True)
         self.cross_check = bool(cross_check)
-        self._given: list[tuple[int, Array, Array | None]] = []  # (link, point, q at which it is given)
         self._settle = 3.0 / float(np.min(self.observer.gain))  # [s] after a restart
         r, huge = self.robot, 1e30  # readings beyond these bounds (|q|, |tau|, |dq|) are no measurement
         self._bounds = np.concatenate((np.full(r.n, huge),
@@ -218,6 +218,8 @@ class VirtualForceSensor:
     def residual_std(self, value: Any) -> None:
         self._estimator = ForceEstimator(self.robot.n, value, self.method, force_scale=self.force_scale,
                                          full_wrench=self.full_wrench)
+        if self.localizer is not None or self._given:  # forces will be estimated: no stall on SciPy then
+            self._estimator.prepare()
         self._residual_std = value
         self._point_var: Array | None = None  # force covariance from the located points' spread
 
@@ -270,6 +272,7 @@ class VirtualForceSensor:
         q0 = None if q is None else self.robot.check_q(q)
         self._given.append((i, p, q0))
         self._attached = None
+        self._estimator.prepare()  # no first estimate waits for SciPy
 
     # -- the tick -------------------------------------------------------------------------
     def update(self, t: float, q: Any, tau: Any, dq: Any = None, depth: Any = None,
