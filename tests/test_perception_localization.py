@@ -23,14 +23,20 @@ def dense(lwr4: RobotModel) -> tuple[list[np.ndarray], RobotSurface]:
     return meshes, RobotSurface(lwr4)
 
 
+def scene(robot: RobotModel, meshes: list[np.ndarray], rng: np.random.Generator, count: int, spread: float):
+    """A random configuration (q, link frames R, p), the dense surface samples there, and
+    ``count`` query points scattered by ``spread`` [m] about random link origins."""
+    q = rng.uniform(robot.lower, robot.upper) * 0.8
+    R, p = robot.link_placements(q)
+    verts = np.vstack([m @ R[i].T + p[i] for i, m in enumerate(meshes)])
+    return q, R, p, verts, p[rng.integers(1, 8, count)] + rng.normal(0, spread, (count, 3))
+
+
 def test_closest_points_match_dense_brute_force(lwr4: RobotModel, dense) -> None:
     meshes, surface = dense
     rng = np.random.default_rng(1)
     for _ in range(3):
-        q = rng.uniform(lwr4.lower, lwr4.upper) * 0.8
-        R, p = lwr4.link_placements(q)
-        verts = np.vstack([m @ R[i].T + p[i] for i, m in enumerate(meshes)])
-        pts = p[rng.integers(1, 8, 500)] + rng.normal(0, 0.12, (500, 3))
+        q, _, _, verts, pts = scene(lwr4, meshes, rng, 500, 0.12)
         res = surface.query(q, pts)
         out = res.distance > 0.002
         dv, _ = cKDTree(verts).query(pts[out])
@@ -47,10 +53,7 @@ def test_hand_queries_match_dense_brute_force(lwr4: RobotModel, dense) -> None:
     meshes, surface = dense
     rng = np.random.default_rng(4)
     for _ in range(3):
-        q = rng.uniform(lwr4.lower, lwr4.upper) * 0.8
-        R, p = lwr4.link_placements(q)
-        verts = np.vstack([m @ R[i].T + p[i] for i, m in enumerate(meshes)])
-        pts = p[rng.integers(1, 8, 200)] + rng.normal(0, 0.1, (200, 3))
+        q, R, p, verts, pts = scene(lwr4, meshes, rng, 200, 0.1)
         few = [surface.query(q, pts[k:k + 2], (R, p)) for k in range(0, len(pts), 2)]
         d = np.concatenate([r.distance for r in few])
         point = np.vstack([r.point for r in few])

@@ -90,15 +90,21 @@ def test_friction_cone_picks_the_entry_point_not_the_exit(lwr4: RobotModel, loca
     np.testing.assert_allclose(found[0].force, force, atol=0.5)
 
 
+def fixed_push(robot: RobotModel, rng: np.random.Generator, link: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A random configuration q0 and a push into the surface of ``link`` there, as a point and
+    a force fixed in the link's frame (they move with it)."""
+    q0 = random_q(robot, rng)
+    point, normal = surface_points(robot, q0, link, 1, rng)
+    R0, p0 = robot.link_placements(q0)
+    return q0, R0[link].T @ (point[0] - p0[link]), R0[link].T @ push(normal[0], rng)
+
+
 def test_motion_pins_a_contact_one_tick_cannot(lwr4: RobotModel) -> None:
     localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
     rng = np.random.default_rng(4)
     first_errors, first_spreads, last_errors, covered = [], [], [], []
     for _ in range(4):
-        q0 = random_q(lwr4, rng)
-        point, normal = surface_points(lwr4, q0, 4, 1, rng)
-        R0, p0 = lwr4.link_placements(q0)
-        local, local_force = R0[4].T @ (point[0] - p0[4]), R0[4].T @ push(normal[0], rng)
+        q0, local, local_force = fixed_push(lwr4, rng, 4)
         localizer.reset()
         for k in range(24):  # the arm moves, the point and force stay fixed on link 4
             q = q0 + 0.3 * np.sin(0.15 * k + np.arange(7))
@@ -126,10 +132,7 @@ def test_no_call_does_more_than_its_budget_and_the_first_answers(lwr4: RobotMode
     rng = np.random.default_rng(5)
     work, first_covered, last_errors, last_covered = [], [], [], []
     for _ in range(3):
-        q0 = random_q(lwr4, rng)
-        point, normal = surface_points(lwr4, q0, 4, 1, rng)
-        R0, p0 = lwr4.link_placements(q0)
-        local, local_force = R0[4].T @ (point[0] - p0[4]), R0[4].T @ push(normal[0], rng)
+        q0, local, local_force = fixed_push(lwr4, rng, 4)
         localizer.reset()
         for k in range(24 * 20):
             q = q0 + 0.3 * np.sin(0.15 * k / 20 + np.arange(7))
