@@ -365,7 +365,19 @@ class ResidualLocalizer:
                 self.neighbours[c] = fine_idx[np.sort(np.asarray(near, dtype=np.intp))]
         self.evaluations = 0  # candidates scored at a tick, in all (for tests)
         self._units = 0  # work done, in all (``STEP``)
+        self._warm()
+        self.evaluations, self._units = 0, 0
         self.reset()
+
+    def _warm(self) -> None:
+        """Run the first calls of a made-up contact (the distal link, the arm at zero), so that
+        a real contact's first call finds its code paths and memory warm (measured: a cold
+        first call took 2-7 ms, a warm one 1.4 ms)."""
+        n = self.robot.n
+        state = self.robot.update(np.zeros(n), np.zeros(n))
+        self.reset()
+        for _ in range(3 * self.stride):
+            self.update(state, np.ones(n), n)
 
     def _points(self, spacing: float, shuffle: np.random.Generator | None = None) -> _Points:
         links, local, inward = [], [], []
