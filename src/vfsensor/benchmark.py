@@ -3,7 +3,9 @@ same run, so the ratios hold on any machine.
 
 The floor of a tick is the cheapest Pinocchio calls that give what one observer tick needs:
 ``crba`` + ``computeCoriolisMatrix`` + ``computeGeneralizedGravity`` and one joint Jacobian,
-called from a Python loop on the same moving configurations (``floor_us``). The ticks are
+called from a Python loop on the same moving configurations, in blocks alternating with
+the ticks' (the host's speed drifts within a run: each ratio is to the floor timed in the
+same moments as its own ticks; ``floor_us`` is the median over all). The ticks are
 ``VirtualForceSensor.update`` on the LWR moving on sinusoids (drive torques from inverse
 dynamics, a force of 20 N applied where there is a contact):
 
@@ -39,6 +41,7 @@ from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
 
 Array = NDArray[np.float64]
+BLOCK = 50  # ticks timed between two runs of the floor
 Q0 = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1])
 
 
@@ -83,16 +86,17 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     robot = RobotModel("lwr4")
     t, q, dq, tau = motion(robot, ticks)
     m, d = robot.pin, robot.pin.createData()
-    floor = []
-    for k in range(ticks):
+    floor: list[float] = []  # every case's, interleaved with its ticks
+
+    def floor_tick(k: int) -> float:
         t0 = time.perf_counter()
         pin.crba(m, d, q[k])
         pin.computeCoriolisMatrix(m, d, q[k], dq[k])
         pin.computeGeneralizedGravity(m, d, q[k])
         pin.computeJointJacobian(m, d, q[k], 4)
-        floor.append(time.perf_counter() - t0)
-    floor_us, floor_p99 = _stats(floor)
-    out: dict[str, Any] = {"floor_us": floor_us, "floor_p99_us": floor_p99}
+        return time.perf_counter() - t0
+
+    out: dict[str, Any] = {}
 
     # the contact: 20 N into link 5's surface at a point fixed to it, from the first tick
     from vfsensor.perception.surface import surface_samples
@@ -107,14 +111,23 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         force = -20.0 * s.rotations[5] @ normal
         touched[k] -= s.contact_jacobian(5, s.to_world(5, local)).T @ force  # M ddq + ... = tau + J^T F
 
-    def run(sensor: Any, torques: Array, hands: Callable[[int], Any] | None = None) -> list[float]:
-        times = []
-        for k in range(ticks):
-            extra = {} if hands is None else {"hands": hands(k)}
-            t0 = time.perf_counter()
-            sensor.update(t[k], q[k], torques[k], dq[k], **extra)
-            times.append(time.perf_counter() - t0)
-        return times[ticks // 10:]  # past the start
+    def run(sensor: Any, torques: Array, hands: Callable[[int], Any] | None = None) -> tuple[list[float], float]:
+        """The ticks' times past the start, and the median of the floor timed alongside: after
+        every BLOCK ticks, the floor on the same configurations (each in a loop of its own,
+        as fast as it gets; the host's speed drifts, so a ratio holds only against a floor
+        measured in the same moments)."""
+        times: list[float] = []
+        floors: list[float] = []
+        for start in range(0, ticks, BLOCK):
+            block = range(start, min(start + BLOCK, ticks))
+            for k in block:
+                extra = {} if hands is None else {"hands": hands(k)}
+                t0 = time.perf_counter()
+                sensor.update(t[k], q[k], torques[k], dq[k], **extra)
+                times.append(time.perf_counter() - t0)
+            floors.extend(floor_tick(k) for k in block)
+        floor.extend(floors[ticks // 10:])
+        return times[ticks // 10:], float(np.median(floors[ticks // 10:]))
 
     cases: dict[str, tuple[Any, Array, Any]] = {}
     cases["no_contact"] = (VirtualForceSensor(robot, gain=100.0), tau, None)
@@ -134,15 +147,15 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     other = samples[3][0][len(samples[3][0]) // 2]
     two.attach(3, state0.to_world(3, other))
     cases["two_contacts"] = (two, touched, None)
+    cases["residual"] = (VirtualForceSensor(robot, gain=100.0), touched, None)
     for name, (sensor, torques, hands) in cases.items():
-        median, p99 = _stats(run(sensor, torques, hands))
+        times, case_floor = run(sensor, torques, hands)
+        median, p99 = _stats(times)
         out[f"tick_{name}_us"], out[f"tick_{name}_p99_us"] = median, p99
-        out[f"tick_{name}_ratio"] = median / floor_us
-    residual = VirtualForceSensor(robot, gain=100.0)
-    times = run(residual, touched)
-    median, p99 = _stats(times)
-    out |= {"tick_residual_us": median, "tick_residual_p99_us": p99, "tick_residual_ratio": median / floor_us,
-            "tick_residual_max_us": 1e6 * max(times)}
+        out[f"tick_{name}_ratio"] = median / (1e6 * case_floor)
+    out["tick_residual_max_us"] = 1e6 * max(times)
+    floor_us, floor_p99 = _stats(floor)
+    out = {"floor_us": floor_us, "floor_p99_us": floor_p99} | out
     out["tick_ratio"] = out["tick_no_contact_ratio"]
     return out
 
