@@ -91,6 +91,27 @@ def test_a_gap_restarts_the_observer_without_a_false_contact(signal) -> None:
     assert err < 0.1  # [Nm], the restarted observer agrees with the one that never stopped
 
 
+def test_a_jump_that_stays_restarts_the_observer_there(signal) -> None:
+    """A log spliced at 0.6 s onto the same motion 0.4 s later (a jump no drive can make,
+    and the signals then consistent from there): the samples of the jump are rejected, then
+    the observer restarts where the joints went, with no false contact, and agrees with an
+    observer that ran the later motion all along."""
+    t, q, tau, dq = signal
+    cut = 400  # the later part starts 400 samples further on
+    spliced = tuple(np.concatenate([a[:FAULT_AT], a[FAULT_AT + cut:]]) for a in (q, tau, dq))
+    n = len(spliced[0])
+    out, _ = run((t[:n], *spliced))
+    assert not out[FAULT_AT].valid and "jumped" in (out[FAULT_AT].fault or "")
+    restarted = [k for k, e in enumerate(out) if e.fault and "restarted" in e.fault]
+    assert len(restarted) == 1 and restarted[0] > FAULT_AT
+    assert not any(e.contact for e in out)
+    reference, _ = run((t[: len(t) - cut - FAULT_AT], q[FAULT_AT + cut:], tau[FAULT_AT + cut:], dq[FAULT_AT + cut:]))
+    late = range(restarted[0] + 100, n)
+    err = max(np.abs(out[k].residual - reference[k - FAULT_AT].residual).max() for k in late)
+    assert err < 0.1  # [Nm]
+    assert all(out[k].valid for k in late)
+
+
 def test_wrong_shapes_are_errors_and_leave_no_trace(signal) -> None:
     t, q, tau, dq = signal
     sensor = VirtualForceSensor("lwr4")

@@ -88,6 +88,11 @@ class MomentumObserver:
         # the filter pole a = exp(-K_I dt) of the last dt, and (1 - a) / dt
         self._dt, self._a, self._b = np.nan, np.zeros(self.robot.n), np.zeros(self.robot.n)
 
+    @property
+    def period(self) -> float:
+        """The last sample period [s] (NaN before the second sample)."""
+        return float(self._dt)
+
     def update(self, t: float, q: Any, tau: Any, dq: Any = None) -> Array:
         """Feed one sample and return the residual r (n,) [Nm].
 

@@ -239,6 +239,7 @@ class VirtualForceSensor:
         self._t: float | None = None
         self._q: Array | None = None
         self._valid_from = -np.inf
+        self._jumped = False  # the last sample was rejected for a joint jump
         self._last = np.zeros(self.robot.n)
 
     def tare(self, residuals: Any) -> None:
@@ -363,6 +364,9 @@ class VirtualForceSensor:
         fault = None
         if self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
+        elif self._leapt(q):
+            fault = "restarted where the joints jumped to"
+        if fault is not None:
             self.observer.reset()
             self.observer.residual = self.detector.bias.copy()  # restart at the known bias, not at 0
             self.detector.reset()
@@ -437,9 +441,22 @@ class VirtualForceSensor:
             if stepping and (np.abs(values[:-n]) <= bounds[:-n]).all():
                 step, dt = np.abs(values[-n:]), t_val - self._t  # type: ignore[operator]
                 j = int(np.argmax(step - bounds[-n:]))
+                self._jumped = True  # (not a state of the tick: see _leapt)
                 return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
             return self._why(q_arr, tau_arr, dq_arr)
         return t_val, q_arr, tau_arr, dq_arr
+
+    def _leapt(self, q: Array) -> bool:
+        """After samples rejected for a joint jump, whether this accepted one is where the jump
+        went (a spliced log, a re-homed robot) rather than back where the joints were: the
+        step is beyond what the drives reach in one sample period. Integrating across it
+        would look like a collision: the observer restarts there instead."""
+        if not self._jumped or self._q is None:
+            return False
+        self._jumped = False
+        period = self.observer.period
+        n = self.robot.n
+        return bool(np.isfinite(period) and (np.abs(q - self._q) > self._bounds[2 * n:] * period + 1e-3).any())
 
     def _limits(self, parts: int, dt: float) -> Array:
         """The bounds of ``_sample``'s comparison for ``parts`` (n,) blocks (q, tau[, dq][,
