@@ -338,7 +338,7 @@ class ForceEstimator:
             raise InputError(f"damping must be a DampingRule or None, got {damping!r}")
         if not (np.isfinite(force_scale) and force_scale > 0):
             raise InputError(f"force_scale must be a finite number > 0 [N], got {force_scale!r}")
-        self.n, self.method, self.rule, self.full_wrench = n, method, rule, bool(full_wrench)
+        self.method, self.rule, self.full_wrench = method, rule, bool(full_wrench)
         self.var = var = _residual_var(residual_std, n)
         sigma = math.sqrt(var) if isinstance(var, float) else float(np.sqrt(np.max(var)))
         self.weight: Array | None = None

@@ -353,8 +353,7 @@ class VirtualForceSensor:
         moved = np.abs(np.diff(q, axis=0, prepend=q[:1] if self._q is None else self._q[None]))
         if self._q is None:
             moved = moved[1:]
-        reach = steps[:, None] * self._bounds[2 * n:] + 1e-3
-        return bool((moved <= reach).all())
+        return bool((moved <= self._reach(steps[:, None])).all())
 
     def _tick(self, t: float, q: Array, tau: Array, dq: Array | None, depth: Any, hands: Any,
               defer: bool = False) -> Estimate:
@@ -415,8 +414,8 @@ class VirtualForceSensor:
             e.forces = f
 
     def _sample(self, t: Any, q: Any, tau: Any, dq: Any) -> tuple[float, Array, Array, Array | None] | str:
-        """The sample as arrays of the sensor's own, or the reason it is rejected (nothing is
-        changed either way)."""
+        """The sample as arrays of the sensor's own, or the reason it is rejected (the tick's
+        state is not changed either way; a joint jump's rejection is noted for ``_leapt``)."""
         n = self.robot.n
         parts = [_array(q, "q", n), _array(tau, "tau", n)]
         if dq is not None:
@@ -441,7 +440,7 @@ class VirtualForceSensor:
             if stepping and (np.abs(values[:-n]) <= bounds[:-n]).all():
                 step, dt = np.abs(values[-n:]), t_val - self._t  # type: ignore[operator]
                 j = int(np.argmax(step - bounds[-n:]))
-                self._jumped = True  # (not a state of the tick: see _leapt)
+                self._jumped = True
                 return f"q[{j}] jumped {step[j]:.4g} rad in {dt:.4g} s"
             return self._why(q_arr, tau_arr, dq_arr)
         return t_val, q_arr, tau_arr, dq_arr
@@ -455,8 +454,12 @@ class VirtualForceSensor:
             return False
         self._jumped = False
         period = self.observer.period
-        n = self.robot.n
-        return bool(np.isfinite(period) and (np.abs(q - self._q) > self._bounds[2 * n:] * period + 1e-3).any())
+        return bool(np.isfinite(period) and (np.abs(q - self._q) > self._reach(period)).any())
+
+    def _reach(self, dt: Any) -> Array:
+        """How far [rad] the drives can move each joint in ``dt`` [s] (scalar, or (N, 1) for
+        a block): ten times the URDF velocity limit, plus encoder slack."""
+        return self._bounds[2 * self.robot.n:] * dt + 1e-3
 
     def _limits(self, parts: int, dt: float) -> Array:
         """The bounds of ``_sample``'s comparison for ``parts`` (n,) blocks (q, tau[, dq][,
@@ -467,7 +470,7 @@ class VirtualForceSensor:
             n, has_dq = self.robot.n, parts == 4 or (parts == 3 and dt == 0.0)
             blocks = [self._bounds[: 3 * n if has_dq else 2 * n]]
             if dt > 0.0:
-                blocks.append(self._bounds[2 * n:] * dt + 1e-3)  # how far the drives move q in dt
+                blocks.append(self._reach(dt))
             self._limits_key, self._limits_now = (parts, dt), np.concatenate(blocks)
         return self._limits_now
 
@@ -542,16 +545,16 @@ class VirtualForceSensor:
             R, o = state.frame(p.link)
             world.append(R @ p.local + o)
         forces = self._estimator.estimate(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)])
-        std, moved = forces.force_std(), None
+        std, point_cov = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
-            moved = self._point_covariance(state, residual, points, world)
-            std = np.sqrt(std**2 + np.diagonal(moved, axis1=1, axis2=2))
-        return self._contacts(detection, points, world, forces, std, moved), forces
+            point_cov = self._point_covariance(state, residual, points, world)
+            std = np.sqrt(std**2 + np.diagonal(point_cov, axis1=1, axis2=2))
+        return self._contacts(detection, points, world, forces, std, point_cov), forces
 
     def _contacts(self, detection: Detection, points: list[_Point], world: list[Array], forces: ForceEstimate,
-                  std: Array, moved: Array | None = None) -> list[EstimatedContact]:
-        """The tick's contacts from its points (base frame) and their force estimate; ``moved``:
-        (k, 3, 3) force covariance [N^2] from the points' own uncertainty, if any. A force
+                  std: Array, point_cov: Array | None = None) -> list[EstimatedContact]:
+        """The tick's contacts from its points (base frame) and their force estimate;
+        ``point_cov``: (k, 3, 3) force covariance [N^2] from the points' own uncertainty, if any. A force
         direction whose total std exceeds half the force scale is not counted as observed."""
         block = forces.block
         kind = detection.kind if detection.kind != "none" else "intentional"
@@ -562,9 +565,9 @@ class VirtualForceSensor:
             else:
                 P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
                 dims = int(np.count_nonzero(_eigenvalues(P) > self.observable_level))
-            if moved is not None and p.spread > 0:
+            if point_cov is not None and p.spread > 0:
                 b = block * k
-                total = forces.covariance[b: b + 3, b: b + 3] + moved[k]
+                total = forces.covariance[b: b + 3, b: b + 3] + point_cov[k]
                 dims = min(dims, int(np.count_nonzero(_eigenvalues(total) < (0.5 * self.force_scale) ** 2)))
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
