@@ -292,7 +292,7 @@ def test_a_batch_estimates_as_one_at_a_time(method: str, std, full: bool, two: b
     A = np.array([stacked_jacobian_t(s, cs, full) for s, _, cs in cases])
     batch = estimator.estimate_many(A, np.array([r for _, r, _ in cases]))
     for (state, r, contacts), b in zip(cases, batch):
-        a = estimator.estimate(state, r, contacts)
+        a = estimator.estimate(state, r, [c.link for c in contacts], [c.point for c in contacts])
         assert (a.rank, a.block) == (b.rank, b.block) and a.damping == pytest.approx(b.damping, abs=1e-12)
         assert a.condition == pytest.approx(b.condition, rel=1e-9)
         scale = 1 + np.abs(a.stacked).max()

@@ -152,12 +152,13 @@ class ContactDetector:
         return bool(np.any(np.abs(r) > scale * self.threshold))
 
     def _isolate(self, r: Array) -> int | None:
-        ratio = np.abs(r) / self.isolation_threshold
-        significant = np.flatnonzero(ratio > 1.0)
+        size = np.abs(r)
+        significant = (size > self.isolation_threshold).nonzero()[0]
         if significant.size:
             return int(significant[-1]) + 1
         # Above the detection threshold but no joint alone significant (norm mode, many
         # small torques): the relatively largest joint is the best evidence.
+        ratio = size / self.isolation_threshold
         return int(np.argmax(ratio)) + 1 if np.any(ratio > 0) else None
 
     def update(self, t: float, r: Any) -> Detection:

@@ -115,7 +115,7 @@ class DampingRule:
         return np.sqrt(1.0 - ratio**2) * self.max_damping
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ForceEstimate:
     """The estimated contact forces and what can and cannot be known of them.
 
@@ -216,11 +216,10 @@ class ForceEstimate:
         """(k, 3) standard deviation [N] of each estimated force component."""
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
-            V_r = Vt[: self.rank].T
-            diagonal = (V_r * V_r) @ (inv * inv * var)  # a sum of squares: >= 0
+            std = np.sqrt(np.square(Vt[: self.rank].T) @ (np.square(inv) * var))  # a sum of squares: >= 0
         else:
-            diagonal = np.maximum(self.covariance.diagonal(), 0.0)
-        return np.sqrt(diagonal).reshape(-1, self.block)[:, :3]
+            std = np.sqrt(np.maximum(self.covariance.diagonal(), 0.0))
+        return std.reshape(-1, 3) if self.moments is None else std.reshape(-1, 6)[:, :3]
 
 
 _IDENTITIES: dict[int, Array] = {}
@@ -268,11 +267,11 @@ def stacked_jacobian_t(state: ModelState, contacts: Sequence[ContactPoint],
 
 def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool) -> Array:
     """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3): ``lever_jacobian``
-    with the skew matrix of the lever (for one point, cheaper than broadcasting)."""
+    as one product [I  -[l]x] J with the lever l (for one point, cheaper than broadcasting)."""
     J = state.jacobian(link)
     lx, ly, lz = (point - state.frame(link)[1]).tolist()
-    skew = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
-    linear = J[:3] - skew @ J[3:]
+    shift = np.array([[1.0, 0.0, 0.0, 0.0, lz, -ly], [0.0, 1.0, 0.0, -lz, 0.0, lx], [0.0, 0.0, 1.0, ly, -lx, 0.0]])
+    linear = shift @ J
     return np.vstack([linear, J[3:]]).T if full_wrench else linear.T
 
 
@@ -353,14 +352,14 @@ class ForceEstimator:
 
         self._svd = dgesdd
 
-    def estimate(self, state: ModelState, r: Array, contacts: Sequence[ContactPoint]) -> ForceEstimate:
-        """The estimate for contacts already checked (``ContactPoint`` with an int link in
-        1..n and a finite (3,) float point) and a finite (n,) residual r [Nm]."""
+    def estimate(self, state: ModelState, r: Array, links: Sequence[int], points: Sequence[Array]) -> ForceEstimate:
+        """The estimate for contacts already checked (int links in 1..n, finite (3,) float
+        base-frame points [m]) and a finite (n,) residual r [Nm]."""
         full = self.full_wrench
-        if len(contacts) == 1:
-            A = _jacobian_t(state, contacts[0].link, contacts[0].point, full)  # (n, m)
+        if len(links) == 1:
+            A = _jacobian_t(state, links[0], points[0], full)  # (n, m)
         else:
-            A = np.hstack([_jacobian_t(state, c.link, c.point, full) for c in contacts])
+            A = np.hstack([_jacobian_t(state, link, p, full) for link, p in zip(links, points)])
         n, m = A.shape
         if self.weight is not None:
             A = A * self.weight[:, None]
@@ -368,7 +367,7 @@ class ForceEstimator:
         # decomposition of so small a matrix); thin unless the null space is needed (m > n)
         if self._svd is None:
             self.prepare()
-        U, s, Vt, info = self._svd(A, compute_uv=1, full_matrices=int(m > n))
+        U, s, Vt, info = self._svd(A, 1, int(m > n))  # compute_uv, full_matrices
         if info != 0:
             U, s, Vt = np.linalg.svd(A, full_matrices=m > n)
         values = s.tolist()  # a few floats: cheaper in Python than as NumPy scalars
@@ -377,14 +376,16 @@ class ForceEstimator:
         full_rank = s_min > tolerance and len(values) == m
         rank = m if full_rank else sum(v > tolerance for v in values) if s_max > 0 else 0
         lam = self.lam if self.lam is not None else self.rule.damping(values[rank - 1]) if rank else 0.0
-        s_kept = s[:rank] if rank < len(values) else s
-        inv = s_kept / (s_kept * s_kept + lam * lam)
+        if rank < len(values):
+            s, U = s[:rank], U[:, :rank]
+        inv = 1.0 / s if lam == 0.0 else s / (s * s + lam * lam)
         w_r = r if self.weight is None else r * self.weight
-        x = (inv * (w_r @ U[:, :rank])) @ Vt[:rank]
+        x = (inv * (w_r @ U)) @ (Vt if rank == m else Vt[:rank])
         condition = s_max / s_min if rank == m and s_min > 0 else np.inf
-        per = x.reshape(-1, 6 if full else 3)
-        return ForceEstimate(per[:, :3], per[:, 3:] if full else None, rank, condition, lam,
-                             (U[:, :rank], inv, Vt, self.weight, self.var))
+        if full:
+            per = x.reshape(-1, 6)
+            return ForceEstimate(per[:, :3], per[:, 3:], rank, condition, lam, (U, inv, Vt, self.weight, self.var))
+        return ForceEstimate(x.reshape(-1, 3), None, rank, condition, lam, (U, inv, Vt, self.weight, self.var))
 
     def estimate_many(self, A: Array, r: Array) -> list[ForceEstimate]:
         """``estimate`` for N configurations at once (the offline fast path), from their
@@ -445,4 +446,5 @@ def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[Contact
     n = state.robot.n
     r = vector(residual, n, "residual")
     estimator = ForceEstimator(n, residual_std, method, damping, force_scale, full_wrench)
-    return estimator.estimate(state, r, _check_contacts(state, contacts))
+    checked = _check_contacts(state, contacts)
+    return estimator.estimate(state, r, [c.link for c in checked], [c.point for c in checked])

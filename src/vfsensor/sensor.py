@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from vfsensor._checks import scalar, vector
 from vfsensor.detection import NO_CONTACT, ContactDetector, Detection
 from vfsensor.errors import InputError, VfsensorWarning
-from vfsensor.estimation import ContactPoint, ForceEstimate, ForceEstimator
+from vfsensor.estimation import ForceEstimate, ForceEstimator
 from vfsensor.model import ModelState, RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 
@@ -540,11 +540,11 @@ class VirtualForceSensor:
 
     def _estimate(self, state: ModelState, residual: Array, detection: Detection,
                   points: list[_Point]) -> tuple[list[EstimatedContact], ForceEstimate]:
-        world = []
+        links, world = [p.link for p in points], []
         for p in points:  # the points, in the base frame at this tick
             R, o = state.frame(p.link)
             world.append(R @ p.local + o)
-        forces = self._estimator.estimate(state, residual, [ContactPoint(p.link, w) for p, w in zip(points, world)])
+        forces = self._estimator.estimate(state, residual, links, world)
         std, point_cov = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
             point_cov = self._point_covariance(state, residual, points, world)
@@ -587,16 +587,16 @@ class VirtualForceSensor:
         if self._point_var is None or self._point_var.shape[0] != len(points) or \
                 self._point_ticks % POINT_STRIDE == 0:
             var = np.zeros((len(points), 3, 3))
-            contacts = [ContactPoint(p.link, w) for p, w in zip(points, world)]
+            links = [p.link for p in points]
             for k, p in enumerate(points):
                 if p.source != "residual" or p.spread <= 0:
                     continue
                 for axis in np.eye(3):
                     ends = []
                     for sign in (1.0, -1.0):
-                        moved = list(contacts)
-                        moved[k] = ContactPoint(p.link, world[k] + sign * p.spread * axis)
-                        ends.append(self._estimator.estimate(state, residual, moved).forces[k])
+                        moved = list(world)
+                        moved[k] = world[k] + sign * p.spread * axis
+                        ends.append(self._estimator.estimate(state, residual, links, moved).forces[k])
                     change = (ends[0] - ends[1]) / 2
                     var[k] += np.outer(change, change) / 5
             self._point_var = var
