@@ -125,3 +125,26 @@ def test_bad_samples_are_refused() -> None:
         observer.update(0.001, np.zeros(6), np.zeros(7))
     with pytest.raises(InputError, match="> 0"):
         MomentumObserver("lwr4", -1.0)
+
+
+@pytest.mark.parametrize("friction", [None, JointFriction(viscous=0.4, coulomb=0.2)])
+def test_a_block_step_gives_what_the_steps_give(push, friction) -> None:
+    """step_many over blocks (from a fresh observer, then continuing; stamps with jitter,
+    per-joint gains) leaves the same residuals and state as step one sample at a time."""
+    gains = np.array([20, 40, 60, 80, 100, 120, 140.0])
+    onset = int(np.searchsorted(push.array("t"), PUSH_START))
+    t, q, tau, dq = (push.array(k)[onset - 300: onset + 650] for k in ("t", "q", "tau", "dq"))
+    t = t + np.random.default_rng(3).uniform(0, 2e-4, len(t))  # jittered sample period
+    one, many = MomentumObserver("lwr4", gains, friction), MomentumObserver("lwr4", gains, friction)
+    singles = np.array([one.step(t[k], q[k], tau[k], dq[k]) for k in range(900)])
+    blocks = []
+    for start, end in ((0, 1), (1, 400), (400, 900)):
+        r, states = many.step_many(t[start:end], q[start:end], tau[start:end], dq[start:end])
+        assert len(states) == end - start and states[-1] is many.state
+        np.testing.assert_array_equal(states[-1].q, q[end - 1])
+        blocks.append(r)
+    np.testing.assert_allclose(np.vstack(blocks), singles, rtol=0, atol=1e-12)
+    assert np.abs(singles).max() > 1.0  # the push is in the block
+    for k in range(900, 950):  # and the two go on alike
+        np.testing.assert_allclose(many.step(t[k], q[k], tau[k], dq[k]), one.step(t[k], q[k], tau[k], dq[k]),
+                                   rtol=0, atol=1e-12)

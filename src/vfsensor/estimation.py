@@ -214,6 +214,9 @@ class ForceEstimate:
 
     def force_std(self) -> Array:
         """(k, 3) standard deviation [N] of each estimated force component."""
+        std = self._derived.get("force_std")
+        if std is not None:
+            return std
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
             std = np.sqrt(np.square(Vt[: self.rank].T) @ (np.square(inv) * var))  # a sum of squares: >= 0
@@ -410,10 +413,15 @@ class ForceEstimator:
         condition = np.divide(s_max, s[:, -1], out=np.full(N, np.inf), where=full_rank)
         per = x.reshape(N, -1, 6 if self.full_wrench else 3)
         forces, moments = per[:, :, :3], per[:, :, 3:] if self.full_wrench else None
-        return [ForceEstimate(forces[k], None if moments is None else moments[k], int(rank[k]),
-                              float(condition[k]), float(lam[k]),
-                              (U[k, :, : rank[k]], inv[k, : rank[k]], Vt[k], self.weight, self.var))
-                for k in range(N)]
+        out = [ForceEstimate(forces[k], None if moments is None else moments[k], int(rank[k]),
+                             float(condition[k]), float(lam[k]),
+                             (U[k, :, : rank[k]], inv[k, : rank[k]], Vt[k], self.weight, self.var))
+               for k in range(N)]
+        if self.weight is None and not isinstance(self.var, np.ndarray):  # every force_std at once
+            std = np.sqrt(np.einsum("kij,ki->kj", np.square(Vt[:, : s.shape[1]]), np.square(inv)) * self.var)
+            for e, std_k in zip(out, std.reshape(N, -1, 6 if self.full_wrench else 3)[:, :, :3]):
+                e._derived["force_std"] = std_k
+        return out
 
 
 def estimate_forces(state: ModelState, residual: Any, contacts: Sequence[ContactPoint],

@@ -136,6 +136,40 @@ class MomentumObserver:
         self._held = applied + half_beta  # the previous sample's terms of the next balance
         return self.residual
 
+    def step_many(self, t: Array, q: Array, tau: Array, dq: Array) -> tuple[Array, list[ModelState]]:
+        """``step`` for N samples in turn, inputs already checked: t (N,) [s] increasing
+        after the last sample, q, tau, dq (N, n) finite (the offline fast path: the balance
+        of every step at once, only the filter's recursion row by row; equal to N calls of
+        ``step`` to rounding).
+
+        Returns:
+            (N, n) residuals [Nm] and the N samples' ModelStates (the last one is ``state``).
+        """
+        states = [ModelState(self.robot, qk, dqk) for qk, dqk in zip(q, dq)]
+        p = np.array([s.momentum for s in states])
+        half_beta = 0.5 * (np.array([s.coriolis_t_dq for s in states]) - np.array([s.gravity for s in states]))
+        held = (tau if self.friction is None else tau - self.friction.torque(dq)) + half_beta
+        out = np.empty_like(p)
+        if self.state is None or self._t is None:  # the observer starts here: r holds at its start value
+            out[0], first = self.residual, 1
+            t_prev, p_prev, held_prev = t[:-1], p[:-1], held[:-1]
+        else:
+            first = 0
+            t_prev = np.concatenate([[self._t], t[:-1]])
+            p_prev, held_prev = np.vstack([self._p, p[:-1]]), np.vstack([self._held, held[:-1]])
+        if first < len(t):
+            dt = (t[first:] - t_prev)[:, None]
+            u_dt = p[first:] - p_prev - dt * (half_beta[first:] + held_prev)
+            a = np.exp(-self.gain * dt)
+            b = (1.0 - a) / dt
+            r = self.residual
+            for k in range(len(u_dt)):
+                r = out[first + k] = a[k] * r + b[k] * u_dt[k]
+            self._dt, self._a, self._b = float(dt[-1, 0]), a[-1], b[-1]
+        self.residual = out[-1].copy()
+        self._t, self._q, self._p, self.state, self._held = float(t[-1]), q[-1], p[-1], states[-1], held[-1]
+        return out, states
+
     def run(self, t: Any, q: Any, tau: Any, dq: Any = None, progress: bool = False) -> Array:
         """The residual over a whole log: (N,) times, (N, n) arrays; returns (N, n) [Nm]."""
         from vfsensor.progress import bar

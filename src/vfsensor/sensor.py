@@ -328,10 +328,16 @@ class VirtualForceSensor:
             return [self.update(tk, qk, tauk, dqk) for tk, qk, tauk, dqk in zip(t_arr, arrays[0], arrays[1], dq_rows)]
         values = np.concatenate(arrays, axis=1)  # one copy of the caller's block
         q_b, tau_b = values[:, :n], values[:, n: 2 * n]
-        dq_b = values[:, 2 * n:] if dq is not None else [None] * len(t_arr)
         given = bool(self._given)  # the forces at given points: for the whole block at once
-        out = [self._tick(tk, qk, tauk, dqk, None, None, given)
-               for tk, qk, tauk, dqk in zip(t_arr.tolist(), q_b, tau_b, dq_b)]
+        if dq is None:
+            out = [self._tick(tk, qk, tauk, None, None, None, given)
+                   for tk, qk, tauk in zip(t_arr.tolist(), q_b, tau_b)]
+        else:  # the observer's balance for the whole block at once (no gap, no jump: no restart)
+            self._jumped = False
+            raws, states = self.observer.step_many(t_arr, q_b, tau_b, values[:, 2 * n:])
+            out = [self._verdict(tk, raw, state, "settling after a restart" if tk < self._valid_from else None,
+                                 None, None, given) for tk, raw, state in zip(t_arr.tolist(), raws, states)]
+            self._t, self._q = float(t_arr[-1]), q_b[-1]
         if given:
             self._estimate_given([e for e in out if e.state is not None])
         return out
@@ -359,7 +365,6 @@ class VirtualForceSensor:
               defer: bool = False) -> Estimate:
         """One tick of checked inputs (see ``update``); ``defer`` leaves the forces at the
         given points to ``_estimate_given``."""
-        frame = depth is not None or hands is not None
         fault = None
         if self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
@@ -375,14 +380,18 @@ class VirtualForceSensor:
             fault = "settling after a restart"
         self._t, self._q = t, q
         raw = self.observer.step(t, q, tau, dq)
-        state = self.observer.state
+        return self._verdict(t, raw, self.observer.state, fault, depth, hands, defer)
+
+    def _verdict(self, t: float, raw: Array, state: ModelState | None, fault: str | None, depth: Any,
+                 hands: Any, defer: bool) -> Estimate:
+        """The rest of a tick once the observer has stepped: detection, contact points, forces."""
         residual = raw - self.detector.bias
         self._last = residual
         detection = self.detector.step(t, raw)
         valid = fault is None
         if state is None:  # positions-only observer: no model update yet
             return Estimate(t, residual, detection, valid=valid, fault=fault)
-        if frame:
+        if depth is not None or hands is not None:
             self._look(state, depth, hands)
         points = self._points(state, residual, detection)
         if not points or defer:
