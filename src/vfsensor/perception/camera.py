@@ -112,7 +112,7 @@ class DepthCamera:
 
     def to_camera(self, depth: Any, rows: Any, cols: Any) -> Array:
         """Points (N, 3) [m] in the camera frame of pixels (rows, cols) at their depths."""
-        z = np.asarray(depth, dtype=float)[rows, cols]
+        z = np.asarray(depth)[rows, cols].astype(float)  # the pixels only: a float32 image stays as it is
         x = (np.asarray(cols, dtype=float) - self.cx) * z / self.fx
         y = (np.asarray(rows, dtype=float) - self.cy) * z / self.fy
         return np.column_stack([x, y, z])
