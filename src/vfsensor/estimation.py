@@ -153,8 +153,11 @@ class ForceEstimate:
         P = self._derived.get("observable")
         if P is None:
             Vt = self._factors[2]
-            V_r = Vt[: self.rank].T
-            P = self._derived["observable"] = _identity(self.rank) if self.rank == Vt.shape[0] else V_r @ V_r.T
+            if self.rank == len(Vt):
+                P = _identity(self.rank)
+            else:
+                V_r = Vt[: self.rank].T
+                P = self._derived["observable"] = V_r @ V_r.T
         return P
 
     @property
