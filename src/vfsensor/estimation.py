@@ -221,8 +221,8 @@ class ForceEstimate:
         if std is not None:
             return std
         _, inv, Vt, weight, var = self._factors
-        if weight is None and not isinstance(var, np.ndarray):  # diag(V diag(inv^2) V^T) var
-            std = np.sqrt(np.square(Vt[: self.rank].T) @ (np.square(inv) * var))  # a sum of squares: >= 0
+        if weight is None and not isinstance(var, np.ndarray) and self.rank:  # sqrt(diag(V diag(inv^2) V^T) var)
+            std = np.hypot.reduce(Vt[: self.rank].T * inv, axis=1) * math.sqrt(var)
         else:
             std = np.sqrt(np.maximum(self.covariance.diagonal(), 0.0))
         return std.reshape(-1, 3) if self.moments is None else std.reshape(-1, 6)[:, :3]
@@ -384,7 +384,8 @@ class ForceEstimator:
         lam = self.lam if self.lam is not None else self.rule.damping(values[rank - 1]) if rank else 0.0
         if rank < len(values):
             s, U = s[:rank], U[:, :rank]
-        inv = 1.0 / s if lam == 0.0 else s / (s * s + lam * lam)
+        # s / (s^2 + lambda^2) in floats: one array instead of three for so few values
+        inv = 1.0 / s if lam == 0.0 else np.array([v / (v * v + lam * lam) for v in values[:rank]])
         w_r = r if self.weight is None else r * self.weight
         x = (inv * (w_r @ U)) @ (Vt if rank == m else Vt[:rank])
         condition = s_max / s_min if rank == m and s_min > 0 else np.inf

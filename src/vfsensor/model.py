@@ -297,7 +297,7 @@ class ModelState:
         m, d = robot.pin, robot.data
         self.robot, self.q, self.dq = robot, q, dq
         robot._kinematics_of = None  # the shared Pinocchio data is about to change
-        self.coriolis_t_dq = pin.computeCoriolisMatrix(m, d, q, dq).T @ dq
+        self.coriolis_t_dq = dq @ pin.computeCoriolisMatrix(m, d, q, dq)  # C^T dq
         self.gravity = pin.computeGeneralizedGravity(m, d, q)  # Pinocchio returns copies
         # p = M dq without forming M: inverse dynamics at zero velocity with dq as the
         # acceleration gives M dq + g
