@@ -595,19 +595,22 @@ class VirtualForceSensor:
         self._point_ticks += 1
         if self._point_var is None or self._point_var.shape[0] != len(points) or \
                 self._point_ticks % POINT_STRIDE == 0:
+            from vfsensor.estimation import _jacobian_t
+            from vfsensor.model import lever_jacobian
+
             var = np.zeros((len(points), 3, 3))
-            links = [p.link for p in points]
+            A0 = np.hstack([_jacobian_t(state, p.link, w, self.full_wrench) for p, w in zip(points, world)])
+            block = 6 if self.full_wrench else 3
             for k, p in enumerate(points):
                 if p.source != "residual" or p.spread <= 0:
                     continue
-                for axis in np.eye(3):
-                    ends = []
-                    for sign in (1.0, -1.0):
-                        moved = list(world)
-                        moved[k] = world[k] + sign * p.spread * axis
-                        ends.append(self._estimator.estimate(state, residual, links, moved).forces[k])
-                    change = (ends[0] - ends[1]) / 2
-                    var[k] += np.outer(change, change) / 5
+                # the six moved points (+-s along each axis) in one batch: only point k's columns change
+                levers = world[k] - state.frame(p.link)[1] + p.spread * np.vstack([np.eye(3), -np.eye(3)])
+                A = np.repeat(A0[None], 6, axis=0)
+                A[:, :, block * k: block * k + 3] = lever_jacobian(state.jacobian(p.link), levers).transpose(0, 2, 1)
+                ends = np.array([e.forces[k] for e in self._estimator.estimate_many(A, np.tile(residual, (6, 1)))])
+                change = (ends[:3] - ends[3:]) / 2  # (axis, force) [N]
+                var[k] = change.T @ change / 5
             self._point_var = var
         return self._point_var
 

@@ -127,10 +127,10 @@ class HumanExtractor:
         pts, dist, link = points[near], res.distance[near], res.link[near]
         pairs = cKDTree(pts).query_pairs(self.link_gap, output_type="ndarray")
         # the pairs as CSR rows directly (a COO matrix's conversion costs five times the components)
-        order = np.argsort(pairs[:, 0])
+        rows = np.argsort(pairs[:, 0])
         indptr = np.zeros(len(pts) + 1, dtype=np.intp)
         np.cumsum(np.bincount(pairs[:, 0], minlength=len(pts)), out=indptr[1:])
-        graph = csr_matrix((np.ones(len(pairs)), pairs[order, 1], indptr), shape=(len(pts), len(pts)))
+        graph = csr_matrix((np.ones(len(pairs)), pairs[rows, 1], indptr), shape=(len(pts), len(pts)))
         count, labels = connected_components(graph, directed=False)
         sizes = np.bincount(labels, minlength=count)
         big = [c for c in range(count) if sizes[c] >= self.min_points]
