@@ -568,9 +568,12 @@ class VirtualForceSensor:
         block = forces.block
         kind = detection.kind if detection.kind != "none" else "intentional"
         contacts = []
+        full_rank = forces.rank == block * len(points)  # every block of the projector is the identity
         for k, (p, w) in enumerate(zip(points, world)):
             if len(points) == 1 and block == 3:  # the block is the whole projector: its rank
                 P, dims = forces.observable, forces.rank
+            elif full_rank:
+                P, dims = forces.observable[:3, :3], 3
             else:
                 P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
                 dims = int(np.count_nonzero(_eigenvalues(P) > self.observable_level))
