@@ -69,6 +69,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
 
 from vfsensor._checks import scalar, vector
 from vfsensor.errors import InputError
@@ -187,12 +188,30 @@ class _Points:
             Y = np.concatenate([self.frame, np.cross(self.local[:, None, :], self.frame)], axis=2)
             features = (phi, O, Y)
         self.phi, self.O, self.Y = features
-        self.spans = {int(i): slice(int(np.searchsorted(self.link, i)), int(np.searchsorted(self.link, i, "right")))
-                      for i in np.unique(self.link)}
+        self._spans: dict[int, slice] | None = None
+
+    @property
+    def spans(self) -> dict[int, slice]:
+        """{link: its slice of the points} (made on first use: most subsets never need it)."""
+        if self._spans is None:
+            edges = np.flatnonzero(np.diff(self.link)) + 1
+            starts, stops = np.r_[0, edges], np.r_[edges, len(self.link)]
+            self._spans = {int(self.link[a]): slice(int(a), int(b)) for a, b in zip(starts, stops) if b > a}
+        return self._spans
 
     @property
     def inward(self) -> Array:
         return self.frame[:, 0]
+
+    def moved(self, offsets: Array) -> _Points:
+        """Copies of the first point moved by (m, 3) link-frame offsets, keeping its frame."""
+        m = len(offsets)
+        local = self.local[0] + offsets
+        x, y, z = local[:, 0], local[:, 1], local[:, 2]
+        phi = np.column_stack([np.ones(m), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
+        frame = np.broadcast_to(self.frame[:1], (m, 3, 3))
+        Y = np.concatenate([frame, np.cross(local[:, None, :], frame)], axis=2)
+        return _Points(np.repeat(self.link[:1], m), local, frame, (phi, np.repeat(self.O[:1], m, axis=0), Y))
 
     def take(self, idx: Any) -> _Points:
         """A subset (indices in increasing order keep it sorted by link)."""
@@ -267,8 +286,8 @@ def _ray_forms(edges: Array) -> Array:
 
 def _make_tick(first: int, Jw: Array, rw: Array, R: Array, o: Array) -> _Tick:
     """A tick from whitened link Jacobians (n + 1, 6, n) and residual (n,), base frame."""
-    local = np.concatenate([np.einsum("lji,ljn->lin", R, Jw[:, :3]),
-                            np.einsum("lji,ljn->lin", R, Jw[:, 3:])], axis=1)  # link frames
+    L, n = len(R), Jw.shape[2]
+    local = (R.transpose(0, 2, 1)[:, None] @ Jw.reshape(L, 2, 3, n)).reshape(L, 6, n)  # link frames
     G = local @ local.transpose(0, 2, 1)
     return _Tick(first, G.reshape(len(G), 36) @ _FEATURES, local @ rw, float(rw @ rw), R, o, Jw, rw)
 
@@ -354,14 +373,21 @@ class ResidualLocalizer:
             raise InputError(f"robot {self.robot.name} has no collision geometry to locate contacts on")
         # fine samples around each coarse one (same link), for the local search
         radius = NEIGHBOURHOOD * spacing
+        # and the coarse ones whose patches they cover (the spread's "searched" places)
         self.neighbours: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
+        self._patches: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         for i in range(n + 1):
             fine_idx = np.flatnonzero(self.fine.link == i)
             coarse_idx = np.flatnonzero(self.coarse.link == i)
-            if not len(fine_idx) or not len(coarse_idx):
+            if not len(coarse_idx):
+                continue
+            here = self.coarse.local[coarse_idx]
+            for c, near in zip(coarse_idx, cKDTree(here).query_ball_point(here, radius)):
+                self._patches[c] = coarse_idx[np.sort(np.asarray(near, dtype=np.intp))]
+            if not len(fine_idx):
                 continue
             tree = cKDTree(self.fine.local[fine_idx])
-            for c, near in zip(coarse_idx, tree.query_ball_point(self.coarse.local[coarse_idx], radius)):
+            for c, near in zip(coarse_idx, tree.query_ball_point(here, radius)):
                 self.neighbours[c] = fine_idx[np.sort(np.asarray(near, dtype=np.intp))]
         self.evaluations = 0  # candidates scored at a tick, in all (for tests)
         self._units = 0  # work done, in all (``STEP``)
@@ -605,26 +631,30 @@ class ResidualLocalizer:
     def _seeds(self, cost: Array) -> list[int]:
         """The best coarse candidates, distinct places: on different links or at least
         SEED_DISTANCE apart (two links meet at a joint: both sides are searched)."""
-        order = np.argsort(cost)[: 20 * SEEDS]
+        few = min(20 * SEEDS, len(cost) - 1)
+        order = np.argpartition(cost, few)[:few]
+        order = order[np.argsort(cost[order])]
         order = order[np.isfinite(cost[order])]
-        world, links = self._world(self.coarse, order), self.coarse.link[order]
+        links, local = self.coarse.link[order], self.coarse.local[order]
+        # the same place: one link (a rigid body: link-frame distances), within SEED_DISTANCE
+        near = (links[:, None] == links[None]) & (cdist(local, local) <= SEED_DISTANCE)
         free = np.ones(len(order), dtype=bool)
         seeds: list[int] = []
-        for i in np.unique(links):  # the best of every link first: the truth's link is searched
-            k = int(np.flatnonzero(links == i)[0])
+        _, firsts = np.unique(links, return_index=True)
+        for k in firsts:  # the best of every link first: the truth's link is searched
             seeds.append(int(order[k]))
-            free &= (links != i) | (np.linalg.norm(world - world[k], axis=1) > SEED_DISTANCE)
+            free &= ~near[k]
         seeds = sorted(seeds, key=lambda j: cost[j])[:SEED_LINKS]
         while len(seeds) < SEEDS + SEED_LINKS and np.any(free):
             k = int(np.argmax(free))  # the best one left
             seeds.append(int(order[k]))
-            free &= (links != links[k]) | (np.linalg.norm(world - world[k], axis=1) > SEED_DISTANCE)
+            free &= ~near[k]
         return seeds
 
     def _world(self, pts: _Points, idx: Any) -> Array:
         tick = self._ticks[-1]
         link = pts.link[idx]
-        return np.einsum("mij,mj->mi", tick.R[link], pts.local[idx]) + tick.o[link]
+        return (tick.R[link] @ pts.local[idx][:, :, None])[:, :, 0] + tick.o[link]
 
     def _search(self) -> Iterator[None]:
         """Seeds, fine samples around them, the continuous refinement, the spread; a pair
@@ -642,7 +672,7 @@ class ResidualLocalizer:
         if k < 0 or coarse.min() < fine_cost[k]:
             best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
         else:
-            step = max(1, len(self._ticks) // REFINE_TICKS)  # a subsample of the window, newest kept
+            step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
             some = _stack(self._ticks[::-1][::step][::-1])
             best, _ = yield from self._refine(self.fine.take([fine_idx[k]]), np.inf, some)
             best_cost = min(float(self._costs(best, self._ring()).mean()), float(fine_cost[k]))
@@ -677,14 +707,10 @@ class ResidualLocalizer:
         margin = best_cost + self._margin(best_cost, unknowns)
         excess = [float(coarse[s] - fine_cost[np.searchsorted(fine_idx, self.neighbours[s])].min())
                   for s in seeds if len(self.neighbours[s])]  # (fine_idx is sorted)
-        world = self._world(self.coarse, np.arange(len(coarse)))
-        searched = np.zeros(len(coarse), dtype=bool)
-        for s in seeds:  # the patches the fine samples covered
-            searched |= (self.coarse.link == self.coarse.link[s]) & (
-                np.linalg.norm(world - world[s], axis=1) < NEIGHBOURHOOD * self.spacing)
         fits = coarse <= margin + max(float(np.median(excess)) if excess else 0.0, 0.0)
+        fits[np.concatenate([self._patches[s] for s in seeds])] = False  # the fine samples covered these
         here = self._world(best, [0])[0]
-        far = np.linalg.norm(world[fits & ~searched] - here, axis=1) + self.spacing / 2
+        far = np.linalg.norm(self._world(self.coarse, np.flatnonzero(fits)) - here, axis=1) + self.spacing / 2
         f = fine_idx[fine_cost <= margin]
         near = np.linalg.norm(self._world(self.fine, f) - here, axis=1)
         return float(max(np.max(far, initial=0.0), np.max(near, initial=0.0)))
@@ -703,9 +729,7 @@ class ResidualLocalizer:
         t1, t2 = pt.frame[0, 1], pt.frame[0, 2]
         for half, step in ((2, self.fine_spacing / 4), (1, self.fine_spacing / 8)):
             u, v = np.meshgrid(np.arange(-half, half + 1), np.arange(-half, half + 1))
-            offsets = step * (u.reshape(-1, 1) * t1 + v.reshape(-1, 1) * t2)
-            m = len(offsets)
-            trial = _Points(np.repeat(pt.link, m), pt.local + offsets, np.repeat(pt.frame, m, axis=0))
+            trial = pt.moved(step * (u.reshape(-1, 1) * t1 + v.reshape(-1, 1) * t2))
             costs = self._costs(trial, stack).mean(axis=0)
             j = int(np.argmin(costs))
             if costs[j] < cost:
@@ -748,7 +772,7 @@ class ResidualLocalizer:
             (the point, its spread [m], the pair's mean cost), or None.
         """
         link, local = int(other.link[0]), other.local[0]
-        step = max(1, len(self._ticks) // PAIR_TICKS)  # a subsample of the window, newest kept
+        step = -(-len(self._ticks) // PAIR_TICKS)  # at most PAIR_TICKS of the window, newest kept
         ticks = []
         for t in self._ticks[::-1][::step][::-1]:
             ticks.append(_deflated(t, link, local, first_link))
