@@ -52,7 +52,8 @@ alternated once, from the best single point and from the previous pair.
 
 Real time: the work of a new tick (its coarse scores, the search, the pair) is a generator
 of steps of at most STEP work units (one candidate scored at one tick, plus a per-batch
-overhead), and a call runs steps while its ``budget`` lasts (about 0.3 ms of work), so that
+overhead and the bookkeeping between batches, each counted at what it costs), and a call
+runs steps while its ``budget`` lasts (about 0.2-0.4 ms of work on one core), so that
 no call does more, a contact's first included: that one answers with the best of the coarse
 candidates scored so far (a provisional point, with a spread as wide as the best few of them
 and the spacing of what was scored), and the search goes on over the next calls. A tick
@@ -90,21 +91,24 @@ PAIR_GAIN = 0.25  # two points must explain r this much better than one (they ha
 # 1-3 times that, which two points (10 unknowns a tick) always "explain"; two true contacts
 # leave one point 100 times or more.
 PAIR_MISFIT = 5.0
-REFINE_TICKS = 8  # ticks of the window the continuous refinement is scored on
+REFINE_TICKS = 6  # ticks of the window the continuous refinement is scored on
 PAIR_TICKS = 8  # ticks of the window a pair is scored on
 PAIR_PERIOD = 4  # a pair found is searched again every this many new ticks
 PAIR_COARSE_TICKS = 1  # newest ticks the coarse search for a second contact scores
 REGULARIZATION = 1e-9  # of H, relative to its trace: above the rounding of the features
-# Real time. Work is counted in units of one candidate point scored at one tick, plus OVERHEAD
-# for each batch scored (what numpy's per-call costs amount to), TICK_UNITS for building a
-# tick and BOOKKEEPING for the search's other steps; the search is cut into steps of at most
-# STEP units, and a call of ``update`` runs steps while BUDGET allows, so that no call (a
-# contact's first included) does more.
-STEP = 400
+# Real time. Work is counted in units of one candidate point scored at one tick in a batch
+# (about 0.3 us on one core), plus OVERHEAD for each batch (what numpy's per-call costs
+# amount to: a batch's fixed cost is worth hundreds of candidates),
+# TICK_UNITS for building a tick and BOOKKEEPING for each of the search's other steps (seeds,
+# the spread, a provisional answer: measured at 50-250 us); the search is cut into steps of
+# at most STEP units, and a call of ``update`` runs steps while BUDGET allows, so that no
+# call (a contact's first included) does more.
+STEP = 500
 BUDGET = 600
-OVERHEAD = 150
+OVERHEAD = 200
 TICK_UNITS = 100
-BOOKKEEPING = 300  # the search's other work between batches (seeds, neighbours, the spread)
+BOOKKEEPING = 400
+PROVISIONAL_UNITS = 200
 PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's first answer's spread covers
 # H's entries (00, 11, 22, 01, 02, 12) = (a, d, f, p, q, e); the adjugate's, in the same order,
 # are d f - e e, a f - q q, a d - p p, q e - p f, p e - q d, p q - a e: these products
@@ -335,7 +339,7 @@ class ResidualLocalizer:
             badly does not report an unbounded force.
         budget: work units (one candidate scored at one tick, plus OVERHEAD per batch) per
             call of ``update``, at least ``STEP``: the real-time bound (the default, about
-            0.3 ms on one core). None: each tick's whole search within the call that adds it
+            0.2-0.4 ms on one core). None: each tick's whole search within the call that adds it
             (offline, or to test the search itself).
     """
 
@@ -389,6 +393,7 @@ class ResidualLocalizer:
             tree = cKDTree(self.fine.local[fine_idx])
             for c, near in zip(coarse_idx, tree.query_ball_point(here, radius)):
                 self.neighbours[c] = fine_idx[np.sort(np.asarray(near, dtype=np.intp))]
+        self._chunk_cache: dict[tuple[int, ...], list[NDArray[np.intp]]] = {}
         self.evaluations = 0  # candidates scored at a tick, in all (for tests)
         self._units = 0  # work done, in all (``STEP``)
         self._warm()
@@ -426,6 +431,7 @@ class ResidualLocalizer:
         if np.any(std <= 0):
             raise InputError(f"residual_std must be > 0 [Nm] (the residual is never noise-free), got {std}")
         self.w2 = 1.0 / std**2
+        self._w = 1.0 / std
         self.std_mean = float(np.sqrt(np.mean(std**2)))
 
     def reset(self) -> None:
@@ -451,8 +457,8 @@ class ResidualLocalizer:
 
     # -- evidence --------------------------------------------------------------------------
     def _tick(self, state: ModelState, r: Array, first: int) -> _Tick:
-        w = np.sqrt(self.w2)
-        Jw = state.jacobians * w[None, None, :]  # (n + 1, 6, n) whitened, base frame
+        w = self._w
+        Jw = state.jacobians * w  # (n + 1, 6, n) whitened, base frame
         return _make_tick(first, Jw, r * w, state.rotations, state.positions)
 
     def _ring(self) -> tuple[NDArray[Any], ...]:
@@ -460,55 +466,55 @@ class ResidualLocalizer:
         held = min(self._count, self.window)
         return self._P[:held], self._g[:held], self._rr[:held], self._first[:held]
 
-    def _costs(self, pts: _Points, stack: tuple[Array, ...], pieces: list[tuple[int, slice]] | None = None) -> Array:
+    def _costs(self, pts: _Points, stack: tuple[Array, ...], idx: NDArray[np.intp] | None = None) -> Array:
         """Cost (T, M) of points at each tick of ``stack`` (inf on links a tick's isolation
-        excludes): of all of ``pts``, or of the (link, slice) ``pieces`` of it, in order.
-        The point-frame normal matrices and b of all the points of a link at all the ticks
-        are two matrix products."""
+        excludes): of all of ``pts``, or of those at ``idx``. The point-frame normal matrices
+        and b of all the points at all the ticks are a few batched products, whatever their
+        links (each point takes its link's P and g)."""
         P, g, rr, first = stack
         T = len(rr)
-        H, b, links, sizes = [], [], [], []
-        for i, part in pts.spans.items() if pieces is None else pieces:
-            m = part.stop - part.start
-            if m > 0:
-                if T == 1:  # one tick (the coarse scans): matrix-vector products
-                    H.append(np.matmul(pts.O[part], (pts.phi[part] @ P[0, i].reshape(10, 6))[..., None]))
-                    b.append(pts.Y[part] @ g[0, i])
-                else:
-                    Pi = P[:, i].reshape(T, 10, 6).transpose(1, 2, 0).reshape(10, 6 * T)
-                    H.append(np.matmul(pts.O[part], (pts.phi[part] @ Pi).reshape(m, 6, T)))
-                    b.append((pts.Y[part].reshape(3 * m, 6) @ g[:, i].T).reshape(m, 3, T))
-                links.append(i)
-                sizes.append(m)
-        if not H:
+        link, phi, O, Y = ((pts.link, pts.phi, pts.O, pts.Y) if idx is None
+                           else (pts.link[idx], pts.phi[idx], pts.O[idx], pts.Y[idx]))
+        M = len(link)
+        if not M:
             return np.zeros((T, 0))
-        M = sum(sizes)
-        Hs, bs = np.concatenate(H), np.concatenate(b)
-        cost = _cone_fit(Hs.reshape(M, 6, T).transpose(1, 0, 2).reshape(6, M * T),
-                         bs.reshape(M, 3, T).transpose(1, 0, 2).reshape(3, M * T), rr[0] if T == 1 else np.tile(rr, M),
-                         self.friction, self._edges, self._den).reshape(M, T)
-        if min(links) < first.max():  # links some tick's isolation excludes
-            cost[np.repeat(links, sizes)[:, None] < first[None, :]] = np.inf
+        if T == 1:  # one tick (the coarse scans): matrix-vector products
+            h = np.einsum("mk,mkj->mj", phi, P[0, link].reshape(M, 10, 6))
+            H, b, rrv = np.einsum("mij,mj->im", O, h), np.einsum("mij,mj->im", Y, g[0, link]), rr[0]
+        else:
+            Pl = P[:, link].reshape(T, M, 10, 6).transpose(1, 2, 0, 3).reshape(M, 10, 6 * T)
+            h = (phi[:, None] @ Pl).reshape(M, T, 6).transpose(0, 2, 1)  # (M, 6, T)
+            H = (O @ h).transpose(1, 0, 2).reshape(6, M * T)
+            b = (Y @ g[:, link].transpose(1, 2, 0)).transpose(1, 0, 2).reshape(3, M * T)
+            rrv = np.tile(rr, M)
+        cost = _cone_fit(H, b, rrv, self.friction, self._edges, self._den).reshape(M, T)
+        if link.min() < first.max():  # links some tick's isolation excludes
+            cost[link[:, None] < first[None, :]] = np.inf
         self.evaluations += cost.size
         self._units += cost.size + OVERHEAD
         return cost.T
 
-    def _chunks(self, pts: _Points, first: int, ticks: int, lead: int = 0) -> list[list[tuple[int, slice]]]:
-        """The points of links >= first as steps of at most STEP units at ``ticks`` ticks: each
-        step a share of every link (``pts`` is shuffled within links); those of links >= lead
-        (the isolated link and distal: the likelier) in the first steps."""
-        out = []
-        for lo, hi in ((max(first, lead), np.inf), (first, max(first, lead))):
-            spans = [(i, s) for i, s in pts.spans.items() if lo <= i < hi]
-            total = sum(s.stop - s.start for _, s in spans)
-            if not total:
-                continue
-            per = max((STEP - OVERHEAD) // ticks - len(spans), 1)  # less the rounding up of each link's share
-            count = -(-total // per)
-            out += [[(i, slice(s.start + k * (s.stop - s.start) // count,
-                               s.start + (k + 1) * (s.stop - s.start) // count)) for i, s in spans]
-                    for k in range(count)]
-        return out
+    def _chunks(self, pts: _Points, first: int, ticks: int, lead: int = 0,
+                size: int = STEP) -> list[NDArray[np.intp]]:
+        """The indices of the points of links >= first as steps of at most ``size`` units at
+        ``ticks`` ticks: each step a share of every link (``pts`` is shuffled within links);
+        those of links >= lead (the isolated link and distal: the likelier) in the first
+        steps. Cached: the same scans come back every tick."""
+        key = (id(pts), first, ticks, lead, size)
+        if key not in self._chunk_cache:
+            out = []
+            for lo, hi in ((max(first, lead), np.inf), (first, max(first, lead))):
+                spans = [s for i, s in pts.spans.items() if lo <= i < hi]
+                total = sum(s.stop - s.start for s in spans)
+                if not total:
+                    continue
+                per = max((size - OVERHEAD) // ticks - len(spans), 1)  # less the rounding up of each link's share
+                count = -(-total // per)
+                out += [np.concatenate([np.arange(s.start + k * (s.stop - s.start) // count,
+                                                  s.start + (k + 1) * (s.stop - s.start) // count) for s in spans])
+                        for k in range(count)]
+            self._chunk_cache[key] = out
+        return self._chunk_cache[key]
 
     def _scan(self, pts: _Points, stack: tuple[Array, ...], first: int, out: Array | None = None,
               lead: int = 0) -> Generator[None, None, Array]:
@@ -517,15 +523,13 @@ class ResidualLocalizer:
         tick's coarse row, from which a contact's first tick answers at once)."""
         cost = np.full(len(pts.link), np.inf) if out is None else out
         cost.fill(np.inf)
-        chunks = self._chunks(pts, first, len(stack[2]), lead)
-        for k, pieces in enumerate(chunks):
-            part = self._costs(pts, stack, pieces)
-            j = 0
-            for _, s in pieces:
-                cost[s] = part[:, j: j + s.stop - s.start].mean(axis=0)
-                j += s.stop - s.start
-            if out is not None and self._count == 1:
+        provisional = out is not None and self._count == 1  # each step also answers
+        chunks = self._chunks(pts, first, len(stack[2]), lead, STEP - PROVISIONAL_UNITS if provisional else STEP)
+        for k, idx in enumerate(chunks):
+            cost[idx] = self._costs(pts, stack, idx).mean(axis=0)
+            if provisional:
                 self._provisional(cost, (k + 1) / len(chunks))
+                self._units += PROVISIONAL_UNITS
             yield
         return cost
 
@@ -592,16 +596,16 @@ class ResidualLocalizer:
         the best of them. Its spread covers the best PROVISIONAL of them (the truth's nearest
         coarse candidates are among the best few, seldom the best: the coarse spacing alone
         costs more misfit than the noise), widened by the spacing of what has been scored."""
-        scored = np.flatnonzero(np.isfinite(cost))
-        if not len(scored):
+        scored = np.count_nonzero(cost < np.inf)
+        if not scored:
             return
         best = int(np.argmin(cost))
         best_cost = float(cost[best])
-        few = int(np.ceil(PROVISIONAL * len(scored)))
-        limit = max(best_cost + self._margin(best_cost, 3), float(np.partition(cost[scored], few)[few]))
+        few = min(int(np.ceil(PROVISIONAL * scored)), len(cost) - 1)  # (the unscored, inf, sort last)
+        limit = max(best_cost + self._margin(best_cost, 3), float(np.partition(cost, few)[few]))
         world = self._world(self.coarse, np.flatnonzero(cost <= limit))
-        here = self._world(self.coarse, [best])[0]
-        spread = float(np.max(np.linalg.norm(world - here, axis=1), initial=0.0)) + self.spacing / np.sqrt(share)
+        here = self._world(self.coarse, [best])
+        spread = float(cdist(world, here).max(initial=0.0)) + self.spacing / np.sqrt(share)
         dof = max(self.robot.n - 3, 1)
         self._result = [(self.coarse.take([best]), spread)]
         self._cost, self._fit = best_cost, float(np.sqrt(best_cost)) * self.std_mean
@@ -613,19 +617,24 @@ class ResidualLocalizer:
         T = min(self._count, self.window)
         ring = self._ring()
         behind = idx[self._upto[idx] < self._count - 1]  # not scored for the whole window
-        per = max((STEP - OVERHEAD) // T, 1)
+        size = STEP - OVERHEAD
+        per = max(2 * size // (2 * T + 1), 1)  # a sample costs half a unit more (its features gathered)
         for k in range(0, len(behind), per):
             sel = behind[k: k + per]
-            self._fine_cost[:T, sel] = self._costs(self.fine.take(sel), ring)
+            self._fine_cost[:T, sel] = self._costs(self.fine, ring, sel)
+            self._units += len(sel) // 2
             self._upto[sel] = self._count
             yield
         last = idx[self._upto[idx] == self._count - 1]
         newest = tuple(a[self._slot: self._slot + 1] for a in ring)
-        for k in range(0, len(last), STEP - OVERHEAD):  # scored up to the previous tick: only the newest
-            sel = last[k: k + STEP - OVERHEAD]
-            self._fine_cost[self._slot, sel] = self._costs(self.fine.take(sel), newest)[0]
+        per = max(2 * size // 3, 1)
+        for k in range(0, len(last), per):  # scored up to the previous tick: only the newest
+            sel = last[k: k + per]
+            self._fine_cost[self._slot, sel] = self._costs(self.fine, newest, sel)[0]
+            self._units += len(sel) // 2
             yield
         self._upto[idx] = self._count
+        self._units += T * len(idx) // 100  # the gather of the window's costs
         return self._fine_cost[:T, idx].mean(axis=0)
 
     def _seeds(self, cost: Array) -> list[int]:
@@ -674,6 +683,7 @@ class ResidualLocalizer:
         else:
             step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
             some = _stack(self._ticks[::-1][::step][::-1])
+            yield
             best, _ = yield from self._refine(self.fine.take([fine_idx[k]]), np.inf, some)
             best_cost = min(float(self._costs(best, self._ring()).mean()), float(fine_cost[k]))
             yield
@@ -731,6 +741,7 @@ class ResidualLocalizer:
             u, v = np.meshgrid(np.arange(-half, half + 1), np.arange(-half, half + 1))
             trial = pt.moved(step * (u.reshape(-1, 1) * t1 + v.reshape(-1, 1) * t2))
             costs = self._costs(trial, stack).mean(axis=0)
+            self._units += OVERHEAD // 2  # the trial points
             j = int(np.argmin(costs))
             if costs[j] < cost:
                 pt, cost = trial.take([j]), float(costs[j])
@@ -776,7 +787,7 @@ class ResidualLocalizer:
         ticks = []
         for t in self._ticks[::-1][::step][::-1]:
             ticks.append(_deflated(t, link, local, first_link))
-            self._units += TICK_UNITS
+            self._units += 2 * TICK_UNITS
             yield
         coarse = yield from self._scan(self.coarse, _stack(ticks[-PAIR_COARSE_TICKS:]), first_link)
         here = self._world(other, [0])[0]
@@ -791,7 +802,7 @@ class ResidualLocalizer:
         fine_cost = np.empty(len(fine_idx))
         per = max((STEP - OVERHEAD) // len(ticks), 1)
         for k in range(0, len(fine_idx), per):
-            fine_cost[k: k + per] = self._costs(self.fine.take(fine_idx[k: k + per]), stack).mean(axis=0)
+            fine_cost[k: k + per] = self._costs(self.fine, stack, fine_idx[k: k + per]).mean(axis=0)
             yield
         k = int(np.argmin(fine_cost))
         point, cost = yield from self._refine(self.fine.take([fine_idx[k]]), float(fine_cost[k]), stack)
@@ -804,7 +815,7 @@ class ResidualLocalizer:
         """The located points at this tick's configuration, with this tick's forces."""
         if not self._result:
             return []
-        w = np.sqrt(self.w2)
+        w = self._w
         rw = r * w
         found = []
         for pt, spread in self._result:
@@ -815,12 +826,10 @@ class ResidualLocalizer:
         if len(found) == 1:
             frame, R = self._result[0][0].frame[0], found[0][3]
             Ap = A @ R @ frame.T  # the force in the point's frame, where the cone is
-            H = Ap.T @ Ap + np.eye(3) / self.force_scale**2  # the prior of estimate_forces' "map"
+            H = Ap.T @ Ap
+            H.flat[::4] += self.force_scale**-2  # the prior of estimate_forces' "map"
             b = Ap.T @ rw
-            h = H[_SYM]
-            X = h[_COFACTOR[0]] * h[_COFACTOR[1]]
-            cof = X[0::2] - X[1::2]
-            F = cof[_FULL] @ b / float(h[[0, 3, 4]] @ cof[[0, 3, 4]])  # H > 0 (the prior): Cramer's rule
+            F = np.linalg.solve(H, b)
             if np.hypot(F[1], F[2]) > self.friction * F[0]:  # outside the cone: its best ray (as _cone_fit)
                 num, den = self._edges @ b, np.einsum("ki,ij,kj->k", self._edges, H, self._edges)
                 k = int(np.argmax(np.square(np.maximum(num, 0.0)) / den))
