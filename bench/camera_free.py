@@ -41,6 +41,7 @@ from vfsensor.detection import ContactDetector
 from vfsensor.estimation import ContactPoint, estimate_forces, stacked_jacobian_t
 from vfsensor.model import RobotModel
 from vfsensor.observer import MomentumObserver
+from vfsensor.perception.surface import RobotSurface
 from vfsensor.proprioception import ResidualLocalizer
 from vfsensor.sim.agents import PointForce
 from vfsensor.sim.controllers import JointTracker, hold, sinusoids
@@ -51,6 +52,7 @@ Array = NDArray[np.float64]
 PUSH_START, RAMP = 0.35, 0.1  # [s]
 TARE = (0.05, 0.3)  # [s] residual samples before the push: bias and noise level
 FRICTION = 0.3  # the pushes' tangential share; the localizer assumes mu = 0.5
+REACH = 0.05  # [m] the length of a push's line of action (toward the pusher) kept out of the robot
 STD_FLOOR = 0.02  # [Nm] lowest residual std the localizer is told (observer lag, model)
 MOTION_AMPLITUDE, MOTION_FREQUENCY = 0.3, 2.0  # [rad], [rad/s]
 SINGULAR_S_MIN = 0.004  # [m] the singular cases keep J^T's s_min below this (median over the push)
@@ -108,20 +110,38 @@ def _trajectory(robot: RobotModel, q0: Array, moving: bool, amplitude: float = M
             if moving else hold(q0))
 
 
+_SURFACES: dict[str, RobotSurface] = {}
+
+
+def _reachable(robot: RobotModel, q: Array, point: Array, force: Array) -> bool:
+    """Whether a pusher can stand on the push's line of action: the line from the point back
+    against the force (where the pusher is) stays out of the robot for REACH."""
+    if robot.name not in _SURFACES:
+        _SURFACES[robot.name] = RobotSurface(robot)
+    back = point - np.linspace(REACH / 10, REACH, 10)[:, None] * force / np.linalg.norm(force)
+    return bool(np.all(_SURFACES[robot.name].query(q, back).distance > 0))
+
+
 def _case(robot: RobotModel, link: int, rng: np.random.Generator, moving: bool,
-          q0: Array | None = None, amplitude: float = MOTION_AMPLITUDE) -> tuple[Array, Array, Array, Array]:
+          q0: Array | None = None, amplitude: float = MOTION_AMPLITUDE,
+          reach: bool = True) -> tuple[Array, Array, Array, Array]:
     """A configuration (the motion's centre), a surface point at the motion's start, its
-    normal and a push into it."""
+    normal and a push into it; with ``reach``, one that a pusher can reach (``_reachable``: a
+    mesh's surface has points in crevices and joints that a push along the sampled direction
+    cannot get to)."""
     if q0 is None:
         lower, upper = np.maximum(robot.lower + 0.3, -2.0), np.minimum(robot.upper - 0.3, 2.0)
         q0 = rng.uniform(lower, upper)
     start = _trajectory(robot, q0, moving, amplitude)(0.0)[0]
-    point, normal = surface_points(robot, start, link, 1, rng)
-    tangent = rng.normal(size=3)
-    tangent -= (tangent @ normal[0]) * normal[0]
-    tangent /= np.linalg.norm(tangent)
-    direction = -normal[0] + FRICTION * rng.uniform() * tangent
-    force = rng.uniform(10.0, 50.0) * direction / np.linalg.norm(direction)
+    for _ in range(100):
+        point, normal = surface_points(robot, start, link, 1, rng)
+        tangent = rng.normal(size=3)
+        tangent -= (tangent @ normal[0]) * normal[0]
+        tangent /= np.linalg.norm(tangent)
+        direction = -normal[0] + FRICTION * rng.uniform() * tangent
+        force = rng.uniform(10.0, 50.0) * direction / np.linalg.norm(direction)
+        if not reach or _reachable(robot, start, point[0], force):
+            break
     return q0, point[0], normal[0], force
 
 
@@ -211,7 +231,7 @@ def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tu
     for _ in range(5000):
         q0 = rng.uniform(np.maximum(robot.lower + 0.3, -2.0), np.minimum(robot.upper - 0.3, 2.0))
         q0[1::2] = rng.uniform(-0.3, 0.3, len(q0[1::2]))
-        _, point, _, force = _case(robot, link, rng, True, q0, SINGULAR_AMPLITUDE)
+        _, point, _, force = _case(robot, link, rng, True, q0, SINGULAR_AMPLITUDE, reach=False)
         trajectory = _trajectory(robot, q0, True, SINGULAR_AMPLITUDE)
         local = robot.update(trajectory(0.0)[0], np.zeros(robot.n)).to_local(link, point)
         s_min = []

@@ -203,14 +203,10 @@ def test_noisy_residual_localized_within_the_spread(lwr4: RobotModel) -> None:
     assert np.mean(covered) >= 0.85
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [5, 0])
-def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel, seed: int) -> None:
-    """Pushes on links 4 and 7 of a moving arm. Seed 5: the pair is found. Seed 0: it is not
-    (the search settles on links 2 and 4; of 10 seeds, 2 are found), and the localizer says
-    the residual stays unexplained rather than reporting a wrong pair as certain."""
-    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
-    single = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, max_contacts=1, budget=None)
+def two_pushes(lwr4: RobotModel, localizer: ResidualLocalizer, seed: int,
+               single: ResidualLocalizer | None = None) -> tuple[list, list, list, np.ndarray, np.ndarray]:
+    """Pushes on links 4 and 7 of a moving arm (24 ticks), the detector's link 4: what the
+    localizer (and ``single``) found at the end, the truths, the last q and r."""
     rng = np.random.default_rng(seed)
     q0 = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1])
     p7, n7 = surface_points(lwr4, q0, 7, 1, rng)
@@ -218,6 +214,10 @@ def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel, see
     R0, o0 = lwr4.link_placements(q0)
     fixed = [(7, R0[7].T @ (p7[0] - o0[7]), R0[7].T @ push(n7[0], rng)),
              (4, R0[4].T @ (p4[0] - o0[4]), R0[4].T @ push(n4[0], rng))]
+    localizer.reset()
+    if single is not None:
+        single.reset()
+    found, alone = [], []
     for k in range(24):
         q = q0 + 0.3 * np.sin(0.15 * k + np.arange(7))
         R, o = lwr4.link_placements(q)
@@ -225,7 +225,20 @@ def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel, see
         r = sum(fd_torque(lwr4, q, i, t, R[i] @ f) for (i, _, f), t in zip(fixed, truths))
         state = lwr4.update(q, np.zeros(7))
         found = localizer.update(state, r, 4)
-        alone = single.update(state, r, 4)
+        if single is not None:
+            alone = single.update(state, r, 4)
+    return found, alone, truths, q, r
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [5, 0])
+def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel, seed: int) -> None:
+    """Pushes on links 4 and 7 of a moving arm. Seed 5: the pair is found. Seed 0: it is not
+    within the 24 ticks (links 7 and 4, but the points not pinned), and the localizer says the
+    residual stays unexplained rather than reporting a pair that does not fit as certain."""
+    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
+    single = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, max_contacts=1, budget=None)
+    found, alone, truths, q, r = two_pushes(lwr4, localizer, seed, single)
     assert not alone[0].explained  # one point is not enough, and says so
     if seed == 0:
         assert not all(c.explained for c in found)
@@ -238,6 +251,21 @@ def test_two_contacts_when_one_cannot_explain_the_residual(lwr4: RobotModel, see
     assert np.linalg.norm(sum(A) - r) < 0.05 * np.linalg.norm(r)
     assert min(np.linalg.norm(c.point - truths[0]) for c in found if c.link == 7) < 0.04
 
+
+@pytest.mark.slow
+def test_a_pair_reported_as_explained_is_the_true_one(lwr4: RobotModel) -> None:
+    """Ten seeded pairs of pushes (links 4 and 7): a pair on other links can fit the window
+    nearly as well (10 unknowns a tick against 7 residuals), so the search starts from the
+    detector's link too; whatever it reports as explaining r is on the true links, and it
+    finds several."""
+    localizer = ResidualLocalizer(lwr4, residual_std=0.01, stride=1, budget=None)
+    right = 0
+    for seed in range(10):
+        found = two_pushes(lwr4, localizer, seed)[0]
+        if all(c.explained for c in found):
+            assert sorted(c.link for c in found) == [4, 7], seed
+            right += 1
+    assert right >= 3
 
 def test_bad_input_raises_vfsensor_errors(lwr4: RobotModel, localizer: ResidualLocalizer) -> None:
     with pytest.raises(InputError, match="residual_std"):

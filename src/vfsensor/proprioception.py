@@ -48,7 +48,9 @@ small once the point is pinned.
 Two contacts, when the best point's misfit is far beyond the noise (``PAIR_MISFIT``): with one point's
 force eliminated (r and J^T projected on the complement of its J^T, the Schur complement of
 the two-point least squares), the other point is searched as a single one; the two are
-alternated once, from the best single point and from the previous pair.
+alternated once, from the best single point, from the previous pair and from the best coarse
+point of the detector's link (a pair on the wrong links can fit the window nearly as well:
+started from the best single point alone, the search settled on one in 2 of 10 seeded cases).
 
 Real time: the work of a new tick (its coarse scores, the search, the pair) is a generator
 of steps of at most STEP work units (one candidate scored at one tick, plus a per-batch
@@ -698,7 +700,7 @@ class ResidualLocalizer:
         if self.max_contacts == 2 and best_cost > PAIR_MISFIT * threshold:
             if self._pair_state is None or self._count % PAIR_PERIOD == 0 or self.stride == 1:
                 yield
-                pair = yield from self._pair(best)
+                pair = yield from self._pair(best, coarse)
                 self._pair_state = pair if pair is not None and pair[1] < PAIR_GAIN * best_cost else None
             if self._pair_state is not None:  # the pair found lately stands until searched again
                 outcome = self._pair_state
@@ -748,15 +750,19 @@ class ResidualLocalizer:
             yield
         return pt, cost
 
-    def _pair(self, first: _Points) -> Generator[None, None, tuple[list[tuple[_Points, float]], float, float, bool]
-                                                 | None]:
+    def _pair(self, first: _Points, coarse: Array) -> Generator[
+            None, None, tuple[list[tuple[_Points, float]], float, float, bool] | None]:
         """Two contacts, by alternation: with one point's force eliminated (``_deflated``),
         the other is the best single point of what remains (the first point's links are the
-        isolation's, the second may be on any link). Started from the best single point and
-        from the previous pair, if any; the better pair is returned as (result, cost, fit,
+        isolation's, the second may be on any link). Started from the best single point, from
+        the previous pair, if any, and from the best point of the detector's link by the
+        window's mean coarse ``coarse`` (M,); the best pair is returned as (result, cost, fit,
         explained)."""
         isolated = self._ticks[-1].first
         starts = [first] + ([self._pair_state[0][0][0]] if self._pair_state else [])
+        own = self.coarse.spans.get(self._ticks[-1].isolated)
+        if own is not None and int(first.link[0]) != self._ticks[-1].isolated:
+            starts.append(self.coarse.take([own.start + int(np.argmin(coarse[own]))]))
         best: tuple[float, _Points, _Points, float, float] | None = None
         for one in starts:
             two = yield from self._deflated_search(one, 1)
