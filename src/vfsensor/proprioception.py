@@ -56,7 +56,8 @@ Real time: the work of a new tick (its coarse scores, the search, the pair) is a
 of steps of at most STEP work units (one candidate scored at one tick, plus a per-batch
 overhead and the bookkeeping between batches, each counted at what it costs), and a call
 runs steps while its ``budget`` lasts (about 0.2-0.4 ms of work on one core), so that
-no call does more, a contact's first included: that one answers with the best of the coarse
+no call does more; a call that builds a tick runs no step after it, but a contact's first,
+which runs one (TICK_UNITS + STEP in all) to answer at once with the best of the coarse
 candidates scored so far (a provisional point, with a spread as wide as the best few of them
 and the spacing of what was scored), and the search goes on over the next calls. A tick
 that arrives while the previous one's search is still running waits for it (a newer one
@@ -104,11 +105,11 @@ REGULARIZATION = 1e-9  # of H, relative to its trace: above the rounding of the 
 # TICK_UNITS for building a tick and BOOKKEEPING for each of the search's other steps (seeds,
 # the spread, a provisional answer: measured at 50-250 us); the search is cut into steps of
 # at most STEP units, and a call of ``update`` runs steps while BUDGET allows, so that no
-# call (a contact's first included) does more.
+# call does more (a contact's first runs one step after its tick whatever: it answers).
 STEP = 500
 BUDGET = 600
 OVERHEAD = 200
-TICK_UNITS = 100
+TICK_UNITS = 300  # (Pinocchio's Jacobians and frames of every link, and their features: 0.1-0.2 ms)
 BOOKKEEPING = 400
 PROVISIONAL_UNITS = 200
 PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's first answer's spread covers
@@ -319,7 +320,8 @@ class ResidualLocalizer:
 
     Everything the search needs (coarse and fine surface samples with their frames,
     neighbour lists) is built here; no call of ``update`` does more than ``budget`` units of
-    work, the first of a contact included.
+    work, but a contact's first, which builds its tick and runs one step (at most
+    TICK_UNITS + STEP) to answer at once.
 
     Args:
         robot: bundled name, URDF path or RobotModel.
@@ -566,7 +568,9 @@ class ResidualLocalizer:
                 self._add(tick)
             else:  # the previous tick's search goes on; this tick waits (a newer one replaces it)
                 self._pending = tick
-        while self.budget is None or self._units - start + STEP <= self.budget:
+        answer = self._count == 1 and not self._result  # a contact's first call also runs a step: it answers
+        while self.budget is None or self._units - start + STEP <= self.budget or answer:
+            answer = False
             if next(self._work, _DONE) is not _DONE:
                 continue
             if self._pending is None:
