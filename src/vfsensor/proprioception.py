@@ -400,6 +400,12 @@ class ResidualLocalizer:
         self._chunk_cache: dict[tuple[int, ...], list[NDArray[np.intp]]] = {}
         self.evaluations = 0  # candidates scored at a tick, in all (for tests)
         self._units = 0  # work done, in all (``STEP``)
+        for isolated in range(1, n + 1):  # the scans' chunks, made now: none at a contact's first call
+            first = max(1, isolated - self.slack)
+            for size in (STEP, STEP - PROVISIONAL_UNITS):
+                self._chunks(self.coarse, first, 1, isolated, size)
+            for lo in (1, first):  # the second contact's
+                self._chunks(self.coarse, lo, PAIR_COARSE_TICKS)
         self._warm()
         self.evaluations, self._units = 0, 0
         self.reset()
