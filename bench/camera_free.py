@@ -6,7 +6,9 @@ holds one run per arm.)
 
 For every link from 3 to n, ``--cases`` pushes of 10-50 N at seeded random points of the
 link's outer surface (``vfsensor.sim.sampling.surface_points``), the force fixed in the link's
-frame and inside a friction cone of mu = 0.3 pushing into the surface; each on the arm
+frame and inside a friction cone of mu = 0.3 pushing into the surface, its line of action
+out of the robot for 5 cm toward the pusher (redrawn otherwise: a mesh has surface in
+crevices and at joints that only a push through the arm reaches); each on the arm
 holding still and on the arm moving (sinusoids on every joint, up to ~0.6 rad/s), noise-free
 and with realistic noise (``SensorNoise.realistic``, a perturbed model, tared before the
 push). Everything goes through what a real robot gives: MuJoCo records t, q, dq, tau; the
