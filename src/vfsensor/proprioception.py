@@ -615,8 +615,9 @@ class ResidualLocalizer:
         best_cost = float(cost[best])
         few = min(int(np.ceil(PROVISIONAL * scored)), len(cost) - 1)  # (the unscored, inf, sort last)
         limit = max(best_cost + self._margin(best_cost, 3), float(np.partition(cost, few)[few]))
-        world = self._world(self.coarse, np.flatnonzero(cost <= limit))
-        here = self._world(self.coarse, [best])
+        fits = np.flatnonzero(cost <= limit)  # the best among them
+        world = self._world(self.coarse, fits)
+        here = world[np.searchsorted(fits, best)][None]
         spread = float(cdist(world, here).max(initial=0.0)) + self.spacing / np.sqrt(share)
         dof = max(self.robot.n - 3, 1)
         self._result = [(self.coarse.take([best]), spread)]
