@@ -230,7 +230,7 @@ def test_an_unpinned_point_widens_the_force_std_and_can_drop_observed_directions
         sensor = VirtualForceSensor(robot, force_scale=scale, residual_std=0.01)
         stds, dims = [], []
         for spread in (0.0, 0.05, 0.2):
-            sensor._point_var = None
+            sensor.reset()  # a new contact: its point's force change taken afresh
             c = sensor._estimate(state, r, touch, [_Point(4, state.to_local(4, points[0]), "residual", spread)])[0][0]
             stds.append(np.linalg.norm(c.force_std))
             dims.append(c.observed_dims)

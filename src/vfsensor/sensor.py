@@ -40,7 +40,7 @@ Array = NDArray[np.float64]
 LIMIT_FACTOR = 10.0  # a reading beyond this many times the URDF's limit is no measurement
 DEFAULT_RESIDUAL_STD = 0.05  # [Nm] assumed residual noise until a tare measures it
 MIN_RESIDUAL_STD = 1e-3  # [Nm] a measured noise is not taken below this
-POINT_STRIDE = 20  # ticks between refreshes of the force variance a point's spread causes
+POINT_STRIDE = 7  # ticks between refreshes of one axis of the force change a point's spread causes
 LOCALIZER_STD = 0.02  # [Nm] the least residual noise the camera-free localizer assumes
 FAR_FROM_SURFACE = 0.03  # [m] a given contact point farther than this from its link's surface is suspect
 
@@ -221,7 +221,8 @@ class VirtualForceSensor:
         if self.localizer is not None or self._given:  # forces will be estimated: no stall on SciPy then
             self._estimator.prepare()
         self._residual_std = value
-        self._point_var: Array | None = None  # force covariance from the located points' spread
+        self._point_change: Array | None = None  # (k, 3, 3) force change [N] per located point and axis
+        self._point_var: Array | None = None  # the force covariance [N^2] it gives
 
     def reset(self) -> None:
         """Start again (the tare bias and the attached points are kept)."""
@@ -231,7 +232,7 @@ class VirtualForceSensor:
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
         self._cross: list[tuple[Array, float]] = []  # with cross_check: the residual's points and spreads [m]
-        self._point_var = None
+        self._point_change = self._point_var = None
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
         if self.fallback is not None:
@@ -593,28 +594,32 @@ class VirtualForceSensor:
                           world: list[Array]) -> Array:
         """(k, 3, 3) force covariance [N^2] from the uncertainty of residual-located points: a
         point anywhere within its spread s (variance s^2/5 per axis) moves the force by dF/dp,
-        taken by central differences of the estimate over +-s (refreshed every POINT_STRIDE
-        ticks: the geometry changes slowly)."""
+        taken by central differences of the estimate over +-s. All three axes at a contact's
+        first tick, then one axis every POINT_STRIDE ticks in turn (the geometry changes
+        slowly; two estimates in a tick instead of six keep the tick's time even)."""
         self._point_ticks += 1
-        if self._point_var is None or self._point_var.shape[0] != len(points) or \
-                self._point_ticks % POINT_STRIDE == 0:
-            from vfsensor.estimation import _jacobian_t
-            from vfsensor.model import lever_jacobian
-
-            var = np.zeros((len(points), 3, 3))
-            A0 = np.hstack([_jacobian_t(state, p.link, w, self.full_wrench) for p, w in zip(points, world)])
-            block = 6 if self.full_wrench else 3
-            for k, p in enumerate(points):
-                if p.source != "residual" or p.spread <= 0:
-                    continue
-                # the six moved points (+-s along each axis) in one batch: only point k's columns change
-                levers = world[k] - state.frame(p.link)[1] + p.spread * np.vstack([np.eye(3), -np.eye(3)])
-                A = np.repeat(A0[None], 6, axis=0)
-                A[:, :, block * k: block * k + 3] = lever_jacobian(state.jacobian(p.link), levers).transpose(0, 2, 1)
-                ends = np.array([e.forces[k] for e in self._estimator.estimate_many(A, np.tile(residual, (6, 1)))])
-                change = (ends[:3] - ends[3:]) / 2  # (axis, force) [N]
-                var[k] = change.T @ change / 5
-            self._point_var = var
+        change = self._point_change
+        axes: tuple[int, ...] = ()
+        if change is None or len(change) != len(points):
+            change, axes = np.zeros((len(points), 3, 3)), (0, 1, 2)
+        elif self._point_ticks % POINT_STRIDE == 0:
+            axes = ((self._point_ticks // POINT_STRIDE) % 3,)
+        elif self._point_var is not None:
+            return self._point_var
+        links = [p.link for p in points]
+        for k, p in enumerate(points):
+            if p.source != "residual" or p.spread <= 0:
+                change[k] = 0.0
+                continue
+            for a in axes:
+                ends = []
+                for sign in (1.0, -1.0):
+                    moved = list(world)
+                    moved[k] = world[k] + sign * p.spread * _AXES[a]
+                    ends.append(self._estimator.estimate(state, residual, links, moved).forces[k])
+                change[k, a] = (ends[0] - ends[1]) / 2
+        self._point_change = change
+        self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
         return self._point_var
 
     def _from_residual(self, state: ModelState, residual: Array, detection: Detection) -> None:
@@ -646,6 +651,9 @@ def _array(value: Any, name: str, n: int) -> Array:
     if type(value) is np.ndarray and value.shape == (n,) and value.dtype.char == "d":
         return value
     return vector(value, n, name, finite=False)
+
+
+_AXES = np.eye(3)
 
 
 def _to_local(state: ModelState, link: int, point: Array) -> Array:
