@@ -267,6 +267,7 @@ def test_a_pair_reported_as_explained_is_the_true_one(lwr4: RobotModel) -> None:
             right += 1
     assert right >= 3
 
+
 def test_bad_input_raises_vfsensor_errors(lwr4: RobotModel, localizer: ResidualLocalizer) -> None:
     with pytest.raises(InputError, match="residual_std"):
         ResidualLocalizer(lwr4, residual_std=0.0)
