@@ -170,9 +170,10 @@ class ContactDetector:
         """
         return self.step(time_stamp(t, self._t), vector(r, self.n, "residual"))
 
-    def step(self, t: float, raw: Array) -> Detection:
-        """``update`` for inputs already checked (t after the last sample, raw a finite (n,) array)."""
-        rc = raw - self.bias
+    def step(self, t: float, raw: Array, tared: Array | None = None) -> Detection:
+        """``update`` for inputs already checked (t after the last sample, raw a finite (n,)
+        array; ``tared``: raw - bias when the caller has it already)."""
+        rc = raw - self.bias if tared is None else tared
         # First-order high-pass y' = -y/tau + x', exact for a ramp between samples.
         if self._r_prev is not None and self._t is not None:
             dt = t - self._t

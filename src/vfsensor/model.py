@@ -293,6 +293,9 @@ class ModelState:
             first, base-frame axes (eq. (1)); ``jacobian(i)`` gives one.
     """
 
+    __slots__ = ("_M", "_frames", "_jacobians", "_placements", "coriolis_t_dq", "dq", "gravity", "momentum", "q",
+                 "robot")  # one made every tick: no per-instance dict
+
     def __init__(self, robot: RobotModel, q: Array, dq: Array) -> None:
         m, d = robot.pin, robot.data
         self.robot, self.q, self.dq = robot, q, dq

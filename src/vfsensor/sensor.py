@@ -369,7 +369,7 @@ class VirtualForceSensor:
         fault = None
         if self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
-        elif self._leapt(q):
+        elif self._jumped and self._leapt(q):
             fault = "restarted where the joints jumped to"
         if fault is not None:
             self.observer.reset()
@@ -388,7 +388,7 @@ class VirtualForceSensor:
         """The rest of a tick once the observer has stepped: detection, contact points, forces."""
         residual = raw - self.detector.bias
         self._last = residual
-        detection = self.detector.step(t, raw)
+        detection = self.detector.step(t, raw, residual)
         valid = fault is None
         if state is None:  # positions-only observer: no model update yet
             return Estimate(t, residual, detection, valid=valid, fault=fault)
@@ -459,8 +459,9 @@ class VirtualForceSensor:
         """After samples rejected for a joint jump, whether this accepted one is where the jump
         went (a spliced log, a re-homed robot) rather than back where the joints were: the
         step is beyond what the drives reach in one sample period. Integrating across it
-        would look like a collision: the observer restarts there instead."""
-        if not self._jumped or self._q is None:
+        would look like a collision: the observer restarts there instead (called only after
+        such a rejection)."""
+        if self._q is None:
             return False
         self._jumped = False
         period = self.observer.period
