@@ -144,6 +144,9 @@ def _case(robot: RobotModel, link: int, rng: np.random.Generator, moving: bool,
         force = rng.uniform(10.0, 50.0) * direction / np.linalg.norm(direction)
         if not reach or _reachable(robot, start, point[0], force):
             break
+    else:
+        print(f"warning: no push a pusher can reach on link {link} in 100 draws: the last one is used",
+              file=sys.stderr)
     return q0, point[0], normal[0], force
 
 

@@ -201,6 +201,70 @@ def test_a_block_gives_what_the_ticks_give_one_by_one() -> None:
     assert late and all(np.linalg.norm(e.contacts[0].force - forces[450 + i]) < 1.0 for i, e in enumerate(many[450:]))
 
 
+def _assert_same(one: list, many: list) -> None:
+    assert len(many) == len(one)
+    for a, b in zip(one, many):
+        assert (a.valid, a.fault, a.contact, a.detection) == (b.valid, b.fault, b.contact, b.detection)
+        np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-10)
+        assert len(a.contacts) == len(b.contacts)
+        for ca, cb in zip(a.contacts, b.contacts):
+            assert (ca.link, ca.observed_dims, ca.source) == (cb.link, cb.observed_dims, cb.source)
+            for name in ("point", "force", "force_std"):
+                np.testing.assert_allclose(getattr(ca, name), getattr(cb, name), rtol=0, atol=1e-8)
+            assert ca.spread == pytest.approx(cb.spread, abs=1e-10)
+
+
+@pytest.mark.parametrize("case", ["located", "jump"])
+def test_blocks_of_any_size_give_what_the_ticks_give(case: str) -> None:
+    """Blocks of one sample, blocks that go on from ticks and from other blocks, contacts
+    located from the residual, and a block that starts right where a rejected joint jump that
+    stays is accepted (the observer restarts there, as it does tick by tick, instead of
+    integrating the leap): update_many gives what update gives."""
+    robot = RobotModel("lwr4")
+    t, q, dq, tau, _ = _pushed_motion(robot, 500, 6, np.array([0.0, 0.0, 0.05]), 20.0)
+    if case == "jump":
+        q = q.copy()
+        q[250:, 0] += 0.1  # a spliced log: the joint is elsewhere from sample 250 on
+    one = VirtualForceSensor(robot, gain=100.0)
+    ticks = [one.update(t[k], q[k], tau[k], dq[k]) for k in range(len(t))]
+    if case == "jump":
+        at = next(k for k in range(250, len(t)) if not str(ticks[k].fault).startswith("q["))
+        assert ticks[at].fault == "restarted where the joints jumped to"
+        cuts = [0, 100, 251, at, len(t)]  # the jump rejected in a block; the next block starts at its end
+    else:
+        assert any(c.source == "residual" for e in ticks for c in e.contacts)
+        cuts = [0, 1, 2, 90, 91, 150, 300, len(t)]
+    many = VirtualForceSensor(robot, gain=100.0)
+    blocks = [many.update(t[0], q[0], tau[0], dq[0])]  # a tick first, then blocks
+    for a, b in zip([1, *cuts[2:-1]], cuts[2:]):
+        blocks += many.update_many(t[a:b], q[a:b], tau[a:b], dq[a:b])
+    _assert_same(ticks, blocks)
+
+
+def test_a_new_located_contact_does_not_inherit_the_last_ones_point_uncertainty() -> None:
+    """The force std a residual-located point's spread adds is taken afresh for a new
+    contact, even on the same link with the same number of points."""
+    from vfsensor.detection import NO_CONTACT, Detection
+    from vfsensor.sensor import _Point
+
+    robot = RobotModel("lwr4")
+    state = robot.update(Q, np.zeros(7))
+    points, normals = surface_points(robot, Q, 6, 2, np.random.default_rng(1))
+    touch = Detection(True, 6, "intentional", 0.0)
+    local = [state.to_local(6, p) for p in points]
+    r = [state.contact_jacobian(6, p).T @ (-30.0 * n) for p, n in zip(points, normals)]
+    sensor = VirtualForceSensor(robot, residual_std=0.01)
+    first = _Point(6, local[0], "residual", 0.02)
+    sensor._estimate(state, r[0], touch, [first])
+    sensor._seen = [first]
+    sensor._points(state, r[0], NO_CONTACT)  # that contact ends
+    second = [_Point(6, local[1], "residual", 0.2)]
+    after = sensor._estimate(state, r[1], touch, second)[0][0]
+    fresh = VirtualForceSensor(robot, residual_std=0.01)._estimate(state, r[1], touch, second)[0][0]
+    np.testing.assert_allclose(after.force_std, fresh.force_std, rtol=1e-12)
+    assert np.linalg.norm(fresh.force_std) > 0.1  # the spread does widen it
+
+
 def test_a_bad_block_is_refused_whole() -> None:
     sensor = VirtualForceSensor("lwr4")
     with pytest.raises(InputError, match=r"q must have shape \(3, 7\)"):

@@ -218,8 +218,8 @@ class ForceEstimate:
     def force_std(self) -> Array:
         """(k, 3) standard deviation [N] of each estimated force component."""
         std = self._derived.get("force_std")
-        if std is not None:
-            return std
+        if std is not None:  # a batch's (``estimate_many``): the caller's own copy
+            return std.copy()
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray) and self.rank:  # sqrt(diag(V diag(inv^2) V^T) var)
             std = np.hypot.reduce(Vt[: self.rank].T * inv, axis=1) * math.sqrt(var)

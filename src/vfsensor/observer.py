@@ -137,7 +137,7 @@ class MomentumObserver:
         return self.residual
 
     def step_many(self, t: Array, q: Array, tau: Array, dq: Array) -> tuple[Array, list[ModelState]]:
-        """``step`` for N samples in turn, inputs already checked: t (N,) [s] increasing
+        """``step`` for N >= 1 samples in turn, inputs already checked: t (N,) [s] increasing
         after the last sample, q, tau, dq (N, n) finite (the offline fast path: the balance
         of every step at once, only the filter's recursion row by row; equal to N calls of
         ``step`` to rounding).

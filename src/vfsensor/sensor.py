@@ -143,7 +143,7 @@ class VirtualForceSensor:
             until ``tare`` measures it (the largest joint's noise at rest).
         max_distance: a hand farther than this from the surface [m] is not touching.
         observable_level: a force direction counts as observed when the observable
-            projector's block of the contact has an eigenvalue above this level there.
+            projector's block of the contact has an eigenvalue above this level there (in [0, 1)).
         full_wrench: estimate a moment at each contact too (6 unknowns each, eq. (4)).
         max_gap: a time step longer than this [s] restarts the observer.
         locate: locate contacts that are not given (from tracked hands, the camera or the
@@ -186,6 +186,8 @@ class VirtualForceSensor:
             self.perception = DepthPerception(self.robot, camera, max_distance=max_distance)
         self._measure_std = residual_std is None
         self.observable_level = scalar(observable_level, "observable_level", 0.0)
+        if self.observable_level >= 1.0:  # a projector's eigenvalues are at most 1: nothing would count
+            raise InputError(f"observable_level must be in [0, 1), got {observable_level!r}")
         self.full_wrench = bool(full_wrench)
         if method not in ("map", "damped"):
             raise InputError(f"method must be 'map' or 'damped', got {method!r}")
@@ -222,6 +224,7 @@ class VirtualForceSensor:
             self._estimator.prepare()
         self._residual_std = value
         self._point_change: Array | None = None  # (k, 3, 3) force change [N] per located point and axis
+        self._point_key: list[tuple[int, float]] = []  # the (link, spread [m]) it was taken at
         self._point_var: Array | None = None  # the force covariance [N^2] it gives
 
     def reset(self) -> None:
@@ -233,6 +236,7 @@ class VirtualForceSensor:
         self._locating = False  # the camera-free localizer holds a contact's evidence
         self._cross: list[tuple[Array, float]] = []  # with cross_check: the residual's points and spreads [m]
         self._point_change = self._point_var = None
+        self._point_key = []
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
         if self.fallback is not None:
@@ -324,8 +328,12 @@ class VirtualForceSensor:
         arrays = [_block(q, "q", len(t_arr), n), _block(tau, "tau", len(t_arr), n)]
         if dq is not None:
             arrays.append(_block(dq, "dq", len(t_arr), n))
+        dq_rows = arrays[2] if dq is not None else [None] * len(t_arr)
+        if self._jumped and len(t_arr):  # the first sample says whether a rejected jump stayed (``_leapt``)
+            first = self.update(t_arr[0], arrays[0][0], arrays[1][0], dq_rows[0])
+            rest = None if dq is None else arrays[2][1:]
+            return [first, *self.update_many(t_arr[1:], arrays[0][1:], arrays[1][1:], rest)]
         if not self._clean(t_arr, arrays):
-            dq_rows = arrays[2] if dq is not None else [None] * len(t_arr)
             return [self.update(tk, qk, tauk, dqk) for tk, qk, tauk, dqk in zip(t_arr, arrays[0], arrays[1], dq_rows)]
         values = np.concatenate(arrays, axis=1)  # one copy of the caller's block
         q_b, tau_b = values[:, :n], values[:, n: 2 * n]
@@ -333,8 +341,7 @@ class VirtualForceSensor:
         if dq is None:
             out = [self._tick(tk, qk, tauk, None, None, None, given)
                    for tk, qk, tauk in zip(t_arr.tolist(), q_b, tau_b)]
-        else:  # the observer's balance for the whole block at once (no gap, no jump: no restart)
-            self._jumped = False
+        else:  # the observer's balance for the whole block at once (no gap, no pending jump: no restart)
             raws, states = self.observer.step_many(t_arr, q_b, tau_b, values[:, 2 * n:])
             out = [self._verdict(tk, raw, state, "settling after a restart" if tk < self._valid_from else None,
                                  None, None, given) for tk, raw, state in zip(t_arr.tolist(), raws, states)]
@@ -522,6 +529,7 @@ class VirtualForceSensor:
         if not detection.contact:
             if self._seen and self._seen[0].source == "residual":
                 self._seen = []  # a residual-located contact ends with the contact
+                self._point_change = self._point_var = None  # and its points' force change
             self._cross = []
             if self._locating:
                 self._locating = False
@@ -595,31 +603,38 @@ class VirtualForceSensor:
                           world: list[Array]) -> Array:
         """(k, 3, 3) force covariance [N^2] from the uncertainty of residual-located points: a
         point anywhere within its spread s (variance s^2/5 per axis) moves the force by dF/dp,
-        taken by central differences of the estimate over +-s. All three axes at a contact's
-        first tick, then one axis every POINT_STRIDE ticks in turn (the geometry changes
-        slowly; two estimates in a tick instead of six keep the tick's time even)."""
+        taken by central differences of the estimate over +-s. All three axes when a contact
+        starts or its links change, then one axis every POINT_STRIDE ticks in turn (the
+        geometry changes slowly; two estimates in a tick instead of six keep the tick's time
+        even), the others scaled with the spread meanwhile (the change is about s dF/dp)."""
         self._point_ticks += 1
-        change = self._point_change
-        axes: tuple[int, ...] = ()
-        if change is None or len(change) != len(points):
+        key = [(p.link, p.spread if p.source == "residual" else 0.0) for p in points]
+        change, old = self._point_change, self._point_key
+        axes: tuple[int, ...]
+        if change is None or [link for link, _ in key] != [link for link, _ in old]:
             change, axes = np.zeros((len(points), 3, 3)), (0, 1, 2)
         elif self._point_ticks % POINT_STRIDE == 0:
             axes = ((self._point_ticks // POINT_STRIDE) % 3,)
-        elif self._point_var is not None:
+        elif key == old and self._point_var is not None:
             return self._point_var
+        else:
+            axes = ()
         links = [p.link for p in points]
-        for k, p in enumerate(points):
-            if p.source != "residual" or p.spread <= 0:
+        for k, ((_, spread), (_, before)) in enumerate(zip(key, old if len(old) == len(key) else key)):
+            if spread <= 0:
                 change[k] = 0.0
                 continue
-            for a in axes:
+            todo = axes if before > 0 or axes == (0, 1, 2) else (0, 1, 2)  # a spread that was 0 has no change to scale
+            if before > 0 and spread != before:
+                change[k] *= spread / before
+            for a in todo:
                 ends = []
                 for sign in (1.0, -1.0):
                     moved = list(world)
-                    moved[k] = world[k] + sign * p.spread * _AXES[a]
+                    moved[k] = world[k] + sign * spread * _AXES[a]
                     ends.append(self._estimator.estimate(state, residual, links, moved).forces[k])
                 change[k, a] = (ends[0] - ends[1]) / 2
-        self._point_change = change
+        self._point_change, self._point_key = change, key
         self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
         return self._point_var
 
