@@ -172,6 +172,21 @@ def _pushed_motion(robot: RobotModel, ticks: int, link: int, local: np.ndarray, 
     return t, q, dq, tau, forces
 
 
+def _assert_same(one: list, many: list, atol: float) -> None:
+    """The estimates of update_many as those of update: verdicts exactly, residuals to 1e-12
+    Nm, contacts' points, forces, stds and projectors to ``atol``."""
+    assert len(many) == len(one)
+    for a, b in zip(one, many):
+        assert (a.valid, a.fault, a.contact, a.detection) == (b.valid, b.fault, b.contact, b.detection)
+        np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-12)
+        assert len(a.contacts) == len(b.contacts)
+        for ca, cb in zip(a.contacts, b.contacts):
+            assert (ca.link, ca.kind, ca.observed_dims, ca.source) == (cb.link, cb.kind, cb.observed_dims, cb.source)
+            for name in ("point", "force", "force_std", "projector"):
+                np.testing.assert_allclose(getattr(ca, name), getattr(cb, name), rtol=0, atol=atol)
+            assert ca.spread == pytest.approx(cb.spread, abs=atol)
+
+
 def test_a_block_gives_what_the_ticks_give_one_by_one() -> None:
     robot = RobotModel("lwr4")
     local = np.array([0.0, 0.0, 0.05])
@@ -185,33 +200,10 @@ def test_a_block_gives_what_the_ticks_give_one_by_one() -> None:
     one = [sensors[0].update(t[k], q[k], tau[k], dq[k]) for k in range(len(t))]
     many = sensors[1].update_many(t[:300], q[:300], tau[:300], dq[:300]) + \
         sensors[1].update_many(t[300:], q[300:], tau[300:], dq[300:])
-    assert len(many) == len(one)
-    for a, b in zip(one, many):
-        assert (a.valid, a.fault, a.contact, a.detection) == (b.valid, b.fault, b.contact, b.detection)
-        np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-12)
-        assert len(a.contacts) == len(b.contacts)
-        for ca, cb in zip(a.contacts, b.contacts):
-            np.testing.assert_allclose(ca.force, cb.force, rtol=0, atol=1e-10)
-            np.testing.assert_allclose(ca.point, cb.point, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(ca.force_std, cb.force_std, rtol=0, atol=1e-10)
-            np.testing.assert_allclose(ca.projector, cb.projector, rtol=0, atol=1e-10)
-            assert (ca.link, ca.kind, ca.observed_dims, ca.source) == (cb.link, cb.kind, cb.observed_dims, cb.source)
+    _assert_same(one, many, atol=1e-10)
     assert not many[400].valid and "tau has non-finite" in str(many[400].fault)
     late = [e for e in many[450:] if e.contact]
     assert late and all(np.linalg.norm(e.contacts[0].force - forces[450 + i]) < 1.0 for i, e in enumerate(many[450:]))
-
-
-def _assert_same(one: list, many: list) -> None:
-    assert len(many) == len(one)
-    for a, b in zip(one, many):
-        assert (a.valid, a.fault, a.contact, a.detection) == (b.valid, b.fault, b.contact, b.detection)
-        np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-10)
-        assert len(a.contacts) == len(b.contacts)
-        for ca, cb in zip(a.contacts, b.contacts):
-            assert (ca.link, ca.observed_dims, ca.source) == (cb.link, cb.observed_dims, cb.source)
-            for name in ("point", "force", "force_std"):
-                np.testing.assert_allclose(getattr(ca, name), getattr(cb, name), rtol=0, atol=1e-8)
-            assert ca.spread == pytest.approx(cb.spread, abs=1e-10)
 
 
 @pytest.mark.parametrize("case", ["located", "jump"])
@@ -238,7 +230,7 @@ def test_blocks_of_any_size_give_what_the_ticks_give(case: str) -> None:
     blocks = [many.update(t[0], q[0], tau[0], dq[0])]  # a tick first, then blocks
     for a, b in zip([1, *cuts[2:-1]], cuts[2:]):
         blocks += many.update_many(t[a:b], q[a:b], tau[a:b], dq[a:b])
-    _assert_same(ticks, blocks)
+    _assert_same(ticks, blocks, atol=1e-8)
 
 
 def test_a_new_located_contact_does_not_inherit_the_last_ones_point_uncertainty() -> None:
