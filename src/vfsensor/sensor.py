@@ -609,22 +609,22 @@ class VirtualForceSensor:
         even), the others scaled with the spread meanwhile (the change is about s dF/dp)."""
         self._point_ticks += 1
         key = [(p.link, p.spread if p.source == "residual" else 0.0) for p in points]
+        links = [link for link, _ in key]
         change, old = self._point_change, self._point_key
         axes: tuple[int, ...]
-        if change is None or [link for link, _ in key] != [link for link, _ in old]:
-            change, axes = np.zeros((len(points), 3, 3)), (0, 1, 2)
+        if change is None or links != [link for link, _ in old]:
+            change, axes, old = np.zeros((len(points), 3, 3)), (0, 1, 2), key
         elif self._point_ticks % POINT_STRIDE == 0:
             axes = ((self._point_ticks // POINT_STRIDE) % 3,)
         elif key == old and self._point_var is not None:
             return self._point_var
         else:
             axes = ()
-        links = [p.link for p in points]
-        for k, ((_, spread), (_, before)) in enumerate(zip(key, old if len(old) == len(key) else key)):
+        for k, ((_, spread), (_, before)) in enumerate(zip(key, old)):
             if spread <= 0:
                 change[k] = 0.0
                 continue
-            todo = axes if before > 0 or axes == (0, 1, 2) else (0, 1, 2)  # a spread that was 0 has no change to scale
+            todo = axes if before > 0 else (0, 1, 2)  # a spread that was 0 has no change to scale
             if before > 0 and spread != before:
                 change[k] *= spread / before
             for a in todo:
