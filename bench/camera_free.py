@@ -55,6 +55,7 @@ PUSH_START, RAMP = 0.35, 0.1  # [s]
 TARE = (0.05, 0.3)  # [s] residual samples before the push: bias and noise level
 FRICTION = 0.3  # the pushes' tangential share; the localizer assumes mu = 0.5
 REACH = 0.05  # [m] the length of a push's line of action (toward the pusher) kept out of the robot
+GAIN = 50.0  # [1/s] the observer's
 STD_FLOOR = 0.02  # [Nm] lowest residual std the localizer is told (observer lag, model)
 MOTION_AMPLITUDE, MOTION_FREQUENCY = 0.3, 2.0  # [rad], [rad/s]
 SINGULAR_S_MIN = 0.004  # [m] the singular cases keep J^T's s_min below this (median over the push)
@@ -160,7 +161,7 @@ def _simulate(robot: RobotModel, q0: Array, link: int, point: Array, force: Arra
     return world.run(duration, JointTracker(trajectory))
 
 
-def _observe(rec: Any, model: RobotModel, gain: float = 50.0) -> tuple[Array, Array, list, ContactDetector]:
+def _observe(rec: Any, model: RobotModel, gain: float = GAIN) -> tuple[Array, Array, list, ContactDetector]:
     obs = MomentumObserver(model, gain=gain)
     t, q, dq, tau = rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau")
     rows, states = [], []
@@ -185,20 +186,28 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     std = np.maximum(detector.noise_std, STD_FLOOR)
     if robot_name not in localizer:  # built once, as the sensor builds it (the model error is dynamics only)
         localizer.clear()
-        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std)
+        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std, lag=1.0 / GAIN)
     loc: ResidualLocalizer = localizer[robot_name]
     loc.set_noise(std)  # the tare's noise level, as the sensor sets it
     loc.reset()
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}
     times, cpu, tick_times, first_times, units, found = [], [], [], [], [], []
+    answered = False
     for k in range(len(t)):
         det = detector.update(t[k], r[k])
-        if t[k] < PUSH_START + RAMP or not det.contact or det.link is None:
+        residual = r[k] - detector.bias
+        ahead = not det.contact and detector.pending  # as the sensor: the search starts at the crossing
+        link = detector.isolate(residual) if ahead else det.link
+        if link is None or not (det.contact or ahead):
+            if loc._calls and not det.contact:  # a crossing that did not last: forget it
+                loc.reset()
+                answered = False
             continue
-        first, adds, before = loc._calls == 0, loc._calls % loc.stride == 0, loc.evaluations
+        first, adds, before = det.contact and not answered, loc._calls % loc.stride == 0, loc.evaluations
+        answered |= det.contact
         t0, c0 = time.perf_counter(), time.thread_time()
-        found = loc.update(states[k], r[k] - detector.bias, det.link)
+        found = loc.update(states[k], residual, link, t[k], answer=det.contact)
         dt = time.perf_counter() - t0
         times.append(dt)
         cpu.append(time.thread_time() - c0)
@@ -213,7 +222,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
             if found:
                 err = float(np.linalg.norm(found[0].point - truth))
                 out["first_error"], out["first_within_spread"] = err, bool(err <= found[0].spread + loc.fine_spacing)
-        out["isolated"] = det.link
+        out["isolated"] = det.link if det.contact else out.get("isolated")
     if not found:
         return out | {"detected": False}
     truth_point = np.array([rec.array(f"f1_p{a}")[-1] for a in "xyz"])

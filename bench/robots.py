@@ -44,7 +44,7 @@ def proprioceptive(robot: RobotModel) -> dict[str, float]:
     rec = push(3.0, robot=robot, link=LINK)
     t, q, dq, tau, tau_ext = (rec.array(k) for k in ("t", "q", "dq", "tau", "tau_ext"))
     observer = MomentumObserver(robot, 50.0)
-    localizer = ResidualLocalizer(robot, residual_std=0.05)
+    localizer = ResidualLocalizer(robot, residual_std=0.05, lag=1.0 / 50.0)
     r = np.zeros_like(q)
     force_err, loc_err = [], []
     for k in range(len(t)):
@@ -53,7 +53,7 @@ def proprioceptive(robot: RobotModel) -> dict[str, float]:
         assert state is not None
         if t[k] < 1.1:
             continue
-        found = localizer.update(state, r[k], LINK)  # every tick of the contact: evidence over the motion
+        found = localizer.update(state, r[k], LINK, t[k])  # every tick of the contact: evidence over the motion
         if t[k] < 1.5 or k % 50:
             continue
         point = np.array([rec.array(f"f1_p{a}")[k] for a in "xyz"])

@@ -122,6 +122,35 @@ def test_motion_pins_a_contact_one_tick_cannot(lwr4: RobotModel) -> None:
     assert np.mean(covered) >= 0.9
 
 
+def test_the_observers_lag_is_counted_as_noise_on_a_moving_arm(lwr4: RobotModel) -> None:
+    # r is tau_ext through the observer's first-order filter (gain K): on a fast arm it trails
+    # J^T F by about dtau/dt / K, far more than the stated noise; without the lag term the
+    # points found on links 6-7 here are 4-22 mm off and a third of them outside the spread
+    K, dt = 50.0, 1e-3
+    localizer = ResidualLocalizer(lwr4, residual_std=0.005, lag=1.0 / K, budget=None)
+    rng = np.random.default_rng(6)
+    errors, covered = [], []
+    for link in (6, 7, 6, 7):
+        q0, local, local_force = fixed_push(lwr4, rng, link)
+        phase = rng.uniform(0.0, 2 * np.pi, 7)
+        localizer.reset()
+        r = None
+        for k in range(700):
+            t = k * dt
+            q, dq = q0 + 0.4 * np.sin(3.0 * t + phase), 1.2 * np.cos(3.0 * t + phase)
+            R, p = lwr4.link_placements(q)
+            truth = R[link] @ local + p[link]
+            tau = fd_torque(lwr4, q, link, truth, R[link] @ local_force)
+            r = tau if r is None else r + (1.0 - np.exp(-K * dt)) * (tau - r)  # the observer's filter
+            if k >= 100:  # the contact's 0.6 s: 30 ticks of evidence
+                found = localizer.update(lwr4.update(q, dq), r, link, t)
+        error = np.linalg.norm(found[0].point - truth)
+        errors.append(error)
+        covered.append(error <= found[0].spread + SPACING)
+    assert np.median(errors) < 3e-3
+    assert all(covered)
+
+
 def test_no_call_does_more_than_its_budget_and_the_first_answers(lwr4: RobotModel) -> None:
     """Real time (1 kHz, a tick of evidence every 20 calls): the work of every call, counted
     in candidates scored at a tick, stays within the budget, the first call of a contact

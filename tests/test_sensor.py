@@ -76,6 +76,33 @@ def test_without_camera_the_residual_locates_the_contact(link: int, seed: int) -
     assert np.linalg.norm(c.force - force) <= 3 * np.linalg.norm(c.force_std) + 0.02 * np.linalg.norm(force)
 
 
+def test_the_search_starts_while_the_detector_confirms_a_contact() -> None:
+    """The detector declares a contact min_duration after the residual first crosses the
+    threshold; the camera-free search starts at the crossing, so the contact's first tick
+    already reports a point and does no more work than any other call (its budget)."""
+    robot = RobotModel("lwr4")
+    points, normals = surface_points(robot, Q, 6, 1, np.random.default_rng(0))
+    world = World(robot, agents=[PointForce(6, points[0], -15.0 * normals[0], start=0.2)])
+    world.reset(Q)
+    sensor = VirtualForceSensor(robot, gain=100.0)
+    localizer = sensor.fallback
+    assert localizer is not None and localizer.budget is not None
+    controller = JointTracker(hold(world.q))
+    units, estimates = [], []
+    for _ in range(300):
+        tau = controller(world)
+        world.tau = tau
+        q, dq, tau_m = world.measure()
+        before = localizer._units
+        estimates.append(sensor.update(world.t, q, tau_m, dq))
+        units.append(localizer._units - before)
+        world.step(tau)
+    first = next(k for k, e in enumerate(estimates) if e.contact)
+    assert sum(units[:first]) > 0  # the search ran before the contact was declared
+    assert estimates[first].contacts and estimates[first].contacts[0].source == "residual"
+    assert max(units[first:]) <= localizer.budget
+
+
 def test_tare_removes_the_bias_of_a_wrong_model() -> None:
     truth = RobotModel("lwr4")
     world = World(truth)
@@ -249,7 +276,7 @@ def test_a_new_located_contact_does_not_inherit_the_last_ones_point_uncertainty(
     first = _Point(6, local[0], "residual", 0.02)
     sensor._estimate(state, r[0], touch, [first])
     sensor._seen = [first]
-    sensor._points(state, r[0], NO_CONTACT)  # that contact ends
+    sensor._points(0.1, state, r[0], NO_CONTACT)  # that contact ends
     second = [_Point(6, local[1], "residual", 0.2)]
     after = sensor._estimate(state, r[1], touch, second)[0][0]
     fresh = VirtualForceSensor(robot, residual_std=0.01)._estimate(state, r[1], touch, second)[0][0]

@@ -151,7 +151,15 @@ class ContactDetector:
             return float(r @ r) > scale * scale * self._threshold2
         return bool(np.any(np.abs(r) > scale * self.threshold))
 
-    def _isolate(self, r: Array) -> int | None:
+    @property
+    def pending(self) -> bool:
+        """Whether the residual is above the threshold but not yet for ``min_duration``
+        (a contact may be about to be declared)."""
+        return self._pending is not None and self._onset is None
+
+    def isolate(self, r: Array) -> int | None:
+        """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
+        distal joint with a significant residual), or None when r is all zero."""
         size = np.abs(r)
         significant = (size > self.isolation_threshold).nonzero()[0]
         if significant.size:
@@ -193,14 +201,14 @@ class ContactDetector:
                     self._collision = False
                 self._collision |= float(hp @ hp) > self._collision2
                 if t - self._pending >= self.min_duration - 1e-12:
-                    self._onset, self._link = self._pending, self._isolate(rc)
+                    self._onset, self._link = self._pending, self.isolate(rc)
             else:
                 self._pending = None
                 self._collision = False
         else:  # in contact: look for its end
             if self._above(rc, self.release_ratio):
                 self._collision |= float(hp @ hp) > self._collision2
-                link = self._isolate(rc)
+                link = self.isolate(rc)
                 if link is not None and (self._link is None or link > self._link):
                     self._link = link
             else:

@@ -66,6 +66,7 @@ replaces it). Other calls only re-evaluate the force at the located point.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -75,7 +76,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
-from vfsensor._checks import scalar, vector
+from vfsensor._checks import positive, scalar, vector
 from vfsensor.errors import InputError
 from vfsensor.estimation import _jacobian_t
 from vfsensor.model import ModelState, RobotModel
@@ -84,8 +85,7 @@ from vfsensor.perception.surface import surface_samples
 Array = NDArray[np.float64]
 CONSISTENT = 9.21  # chi-square 99 % quantile with 2 degrees of freedom (a point on a surface)
 EXPLAINED_SIGMAS = 4.0  # a misfit within dof + 4 sqrt(2 dof) (chi-square units) is noise
-SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides
-SEED_LINKS = 3  # the best of each of this many links
+SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides the best of each link
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
 NEIGHBOURHOOD = 1.2  # fine samples within this many coarse spacings of a coarse one are its neighbours
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
@@ -341,6 +341,11 @@ class ResidualLocalizer:
         force_scale: prior standard deviation [N] of each force component of the reported
             forces (as ``estimate_forces``' ``method="map"``), so that a point that fits
             badly does not report an unbounded force.
+        lag: the residual's time constant 1/K_I [s] (the observer's), scalar or (n,), or
+            None. On a moving arm r trails tau_ext by about dr/dt / K_I, which no point
+            explains; with the time of each call (``update``'s ``t``) it is counted as noise
+            of each tick: the change of r since the last tick times lag / dt, less what the
+            noise alone gives.
         budget: work units (one candidate scored at one tick, plus OVERHEAD per batch) per
             call of ``update``, at least ``STEP``: the real-time bound (the default, about
             0.2-0.4 ms on one core). None: each tick's whole search within the call that adds it
@@ -350,7 +355,7 @@ class ResidualLocalizer:
     def __init__(self, robot: str | RobotModel, residual_std: Any = 0.05, friction: float = 0.5,
                  spacing: float = 0.02, fine_spacing: float = 0.004, max_contacts: int = 2,
                  window: int = 32, stride: int = 20, rays: int = 12, slack: int = 2,
-                 force_scale: float = 50.0, budget: int | None = BUDGET) -> None:
+                 force_scale: float = 50.0, lag: Any = None, budget: int | None = BUDGET) -> None:
         self.robot = RobotModel.load(robot)
         n = self.robot.n
         self.set_noise(residual_std)
@@ -368,6 +373,7 @@ class ResidualLocalizer:
         if budget is not None and (not isinstance(budget, (int, np.integer)) or budget < STEP):
             raise InputError(f"budget must be None or an integer >= {STEP}, got {budget!r}")
         self.slack, self.budget = int(slack), budget
+        self.lag = None if lag is None else positive(lag, n, "lag [s]")
         self.force_scale = scalar(force_scale, "force_scale [N]", 0.0, strict=True)
         self.spacing, self.fine_spacing = spacing, fine_spacing
         phi = 2 * np.pi * np.arange(rays) / rays
@@ -440,7 +446,8 @@ class ResidualLocalizer:
         std = vector(np.full(n, float(std)) if std.ndim == 0 else std, n, "residual_std")
         if np.any(std <= 0):
             raise InputError(f"residual_std must be > 0 [Nm] (the residual is never noise-free), got {std}")
-        self.w2 = 1.0 / std**2
+        self._var = std**2
+        self.w2 = 1.0 / self._var
         self._w = 1.0 / std
         self.std_mean = float(np.sqrt(np.mean(std**2)))
 
@@ -464,10 +471,18 @@ class ResidualLocalizer:
         self._pair_state: tuple[list[tuple[_Points, float]], float, float, bool] | None = None
         self._result: list[tuple[_Points, float]] = []  # (the point, its spread [m])
         self._fit, self._cost, self._explained = np.inf, np.inf, False
+        self._last: tuple[float, Array] | None = None  # (t, r) of the last tick, for the lag
 
     # -- evidence --------------------------------------------------------------------------
-    def _tick(self, state: ModelState, r: Array, first: int) -> _Tick:
+    def _tick(self, state: ModelState, r: Array, first: int, t: float | None) -> _Tick:
         w = self._w
+        if self.lag is not None and t is not None:
+            if self._last is not None and t > self._last[0]:
+                scale = (self.lag / (t - self._last[0])) ** 2
+                # the lag's variance, less the part of the change that is noise (two samples')
+                lag = np.maximum(np.square(r - self._last[1]) - 2 * self._var, 0.0) * scale
+                w = 1.0 / np.sqrt(self._var + lag)
+            self._last = (t, r)
         Jw = state.jacobians * w  # (n + 1, 6, n) whitened, base frame
         return _make_tick(first, Jw, r * w, state.rotations, state.positions)
 
@@ -544,7 +559,8 @@ class ResidualLocalizer:
         return cost
 
     # -- the search ------------------------------------------------------------------------
-    def update(self, state: ModelState, residual: Any, link: int) -> list[ResidualContact]:
+    def update(self, state: ModelState, residual: Any, link: int, t: float | None = None,
+               answer: bool = True) -> list[ResidualContact]:
         """Add this tick's evidence (every ``stride`` calls), run the search for at most
         ``budget`` units, and return the contacts.
 
@@ -553,6 +569,11 @@ class ResidualLocalizer:
             residual: (n,) residual [Nm], bias removed.
             link: the detector's isolated link (1-based): the contact is on it or distal
                 (or up to ``slack`` links proximal).
+            t: time [s] of the sample, for the observer's lag (``lag``); None: no lag term.
+            answer: False for a call ahead of a contact (the detector's confirmation
+                pending): the evidence is gathered and the search runs within the budget,
+                but nothing is reported, so a contact's first call may find its answer
+                ready and run no more than any other.
 
         Returns:
             One contact, or two when one point cannot explain r and two can (each flagged
@@ -567,16 +588,17 @@ class ResidualLocalizer:
             self.reset()  # a more proximal link than the evidence was gathered for
         start = self._units
         if self._calls % self.stride == 0:
-            tick = self._tick(state, r, first)
+            tick = self._tick(state, r, first, t)
             tick.isolated = isolated
             self._units += TICK_UNITS
             if self._idle:
                 self._add(tick)
             else:  # the previous tick's search goes on; this tick waits (a newer one replaces it)
                 self._pending = tick
-        answer = self._count == 1 and not self._result  # a contact's first call also runs a step: it answers
-        while self.budget is None or self._units - start + STEP <= self.budget or answer:
-            answer = False
+        # a contact's first call also runs a step (unless one ran ahead of it): it answers
+        must = answer and self._count == 1 and not self._result
+        while self.budget is None or self._units - start + STEP <= self.budget or must:
+            must = False
             if next(self._work, _DONE) is not _DONE:
                 continue
             if self._pending is None:
@@ -585,7 +607,7 @@ class ResidualLocalizer:
             self._add(self._pending)
             self._pending = None
         self._calls += 1
-        return self._report(state, r)
+        return self._report(state, r) if answer else []
 
     def _add(self, tick: _Tick) -> None:
         """Store a tick in the ring of the window (overwriting the oldest); its coarse
@@ -651,23 +673,24 @@ class ResidualLocalizer:
         return self._fine_cost[:T, idx].mean(axis=0)
 
     def _seeds(self, cost: Array) -> list[int]:
-        """The best coarse candidates, distinct places: on different links or at least
-        SEED_DISTANCE apart (two links meet at a joint: both sides are searched)."""
+        """The best coarse candidate of every link searched (on a link with few informative
+        joints the set that fits is thinner than the coarse spacing, so none of its coarse
+        points ranks among the best of all), then the best SEEDS others at distinct places: on
+        different links or at least SEED_DISTANCE apart (two links meet at a joint: both
+        sides are searched)."""
+        seeds = [s.start + int(np.argmin(cost[s])) for s in self.coarse.spans.values()
+                 if np.isfinite(cost[s]).any()]
         few = min(20 * SEEDS, len(cost) - 1)
         order = np.argpartition(cost, few)[:few]
         order = order[np.argsort(cost[order])]
-        order = order[np.isfinite(cost[order])]
+        order = np.concatenate([seeds, order[np.isfinite(cost[order])]]).astype(np.intp)
         links, local = self.coarse.link[order], self.coarse.local[order]
         # the same place: one link (a rigid body: link-frame distances), within SEED_DISTANCE
         near = (links[:, None] == links[None]) & (cdist(local, local) <= SEED_DISTANCE)
-        free = np.ones(len(order), dtype=bool)
-        seeds: list[int] = []
-        _, firsts = np.unique(links, return_index=True)
-        for k in firsts:  # the best of every link first: the truth's link is searched
-            seeds.append(int(order[k]))
-            free &= ~near[k]
-        seeds = sorted(seeds, key=lambda j: cost[j])[:SEED_LINKS]
-        while len(seeds) < SEEDS + SEED_LINKS and np.any(free):
+        free = ~near[: len(seeds)].any(axis=0)
+        for _ in range(SEEDS):
+            if not np.any(free):
+                break
             k = int(np.argmax(free))  # the best one left
             seeds.append(int(order[k]))
             free &= ~near[k]
@@ -839,24 +862,36 @@ class ResidualLocalizer:
             i = int(pt.link[0])
             R, o = state.frame(i)
             found.append((i, R @ pt.local[0] + o, spread, R))
-        A = np.hstack([_jt(state, i, p) for i, p, _, _ in found]) * w[:, None]
         if len(found) == 1:
-            frame, R = self._result[0][0].frame[0], found[0][3]
-            Ap = A @ R @ frame.T  # the force in the point's frame, where the cone is
-            H = Ap.T @ Ap
+            i, p, spread, R = found[0]
+            C = R @ self._result[0][0].frame[0].T  # the point's frame (inward normal, tangents)
+            At = C.T @ _jt(state, i, p).T * w  # (3, n) whitened J^T in the point's frame, transposed
+            H = At @ At.T
             H.flat[::4] += self.force_scale**-2  # the prior of estimate_forces' "map"
-            b = Ap.T @ rw
-            F = np.linalg.solve(H, b)
-            if np.hypot(F[1], F[2]) > self.friction * F[0]:  # outside the cone: its best ray (as _cone_fit)
-                num, den = self._edges @ b, np.einsum("ki,ij,kj->k", self._edges, H, self._edges)
+            b = At @ rw
+            F = np.array(_solve_spd3(H.tolist(), b.tolist()))
+            if math.hypot(F[1], F[2]) > self.friction * F[0]:  # outside the cone: its best ray (as _cone_fit)
+                num, den = self._edges @ b, ((self._edges @ H) * self._edges).sum(axis=1)
                 k = int(np.argmax(np.square(np.maximum(num, 0.0)) / den))
                 F = max(float(num[k]), 0.0) / float(den[k]) * self._edges[k]
-            forces = [R @ frame.T @ F]
-        else:  # two contacts: both forces by regularized least squares
-            both = np.linalg.solve(A.T @ A + np.eye(6) / self.force_scale**2, A.T @ rw)
-            forces = [both[:3], both[3:]]
+            return [ResidualContact(i, p, spread, C @ F, self._fit, self._explained)]
+        # two contacts: both forces by regularized least squares
+        A = np.hstack([_jt(state, i, p) for i, p, _, _ in found]) * w[:, None]
+        both = np.linalg.solve(A.T @ A + np.eye(6) / self.force_scale**2, A.T @ rw)
+        forces = [np.asarray(both[:3], dtype=np.float64), np.asarray(both[3:], dtype=np.float64)]
         return [ResidualContact(i, p, spread, F, self._fit, self._explained)
                 for (i, p, spread, _), F in zip(found, forces)]
+
+
+def _solve_spd3(H: list[list[float]], b: list[float]) -> tuple[float, float, float]:
+    """x with H x = b for a symmetric positive definite 3 x 3 H, by its adjugate (in floats:
+    a tenth of what np.linalg.solve's checks cost for one small system)."""
+    (a, p, q), (_, d, e), (_, _, f) = H
+    A, D, F = d * f - e * e, a * f - q * q, a * d - p * p
+    P, Q, E = q * e - p * f, p * e - q * d, p * q - a * e
+    det = a * A + p * P + q * Q
+    x, y, z = b
+    return ((A * x + P * y + Q * z) / det, (P * x + D * y + E * z) / det, (Q * x + E * y + F * z) / det)
 
 
 def _jt(state: ModelState, link: int, point: Array) -> Array:

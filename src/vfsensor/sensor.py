@@ -198,7 +198,7 @@ class VirtualForceSensor:
             from vfsensor.proprioception import ResidualLocalizer
 
             self.fallback = ResidualLocalizer(self.robot, residual_std=self._localizer_std(),
-                                              force_scale=self.force_scale)
+                                              force_scale=self.force_scale, lag=1.0 / self.observer.gain)
         self.max_gap = scalar(max_gap, "max_gap [s]", 0.0, strict=True)
         self.cross_check = bool(cross_check)
         self._settle = 3.0 / float(np.min(self.observer.gain))  # [s] after a restart
@@ -401,7 +401,7 @@ class VirtualForceSensor:
             return Estimate(t, residual, detection, valid=valid, fault=fault)
         if depth is not None or hands is not None:
             self._look(state, depth, hands)
-        points = self._points(state, residual, detection)
+        points = self._points(t, state, residual, detection)
         if not points or defer:
             return Estimate(t, residual, detection, [], None, state, valid, fault)
         contacts, forces = self._estimate(state, residual, detection, points)
@@ -519,7 +519,7 @@ class VirtualForceSensor:
             hands = self._tracked_hands(hands)
         return depth, hands
 
-    def _points(self, state: ModelState, residual: Array, detection: Detection) -> list[_Point]:
+    def _points(self, t: float, state: ModelState, residual: Array, detection: Detection) -> list[_Point]:
         """The contact points of this tick, in link frames."""
         if self._given:
             if self._attached is None:
@@ -531,16 +531,24 @@ class VirtualForceSensor:
                 self._seen = []  # a residual-located contact ends with the contact
                 self._point_change = self._point_var = None  # and its points' force change
             self._cross = []
+            if self.fallback is not None and self.detector.pending and (not self._seen or self.cross_check):
+                # a contact may be declared within min_duration: its evidence and search start
+                # now, so that the contact's first tick finds the answer under way
+                link = self.detector.isolate(residual)
+                if link is not None:
+                    self._locating = True
+                    self.fallback.update(state, residual, link, t, answer=False)
+                    return []
             if self._locating:
                 self._locating = False
                 if self.fallback is not None:
                     self.fallback.reset()
             return []
         if not self._seen or self._seen[0].source == "residual":
-            self._from_residual(state, residual, detection)
+            self._from_residual(t, state, residual, detection)
         elif self.cross_check and self.fallback is not None and detection.link is not None:
             self._locating = True  # the residual's own answer, to compare (and warm for an occlusion)
-            self._cross = [(c.point, c.spread) for c in self.fallback.update(state, residual, detection.link)]
+            self._cross = [(c.point, c.spread) for c in self.fallback.update(state, residual, detection.link, t)]
         return self._seen
 
     def _local(self, link: int, point: Array, q0: Array | None, state: ModelState) -> Array:
@@ -638,13 +646,13 @@ class VirtualForceSensor:
         self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
         return self._point_var
 
-    def _from_residual(self, state: ModelState, residual: Array, detection: Detection) -> None:
+    def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
         """No camera or tracker contact: locate from the residual, every tick of the contact
         (the localizer accumulates the evidence of the robot's motion)."""
         if detection.link is None or self.fallback is None:
             return
         self._locating = True
-        found = self.fallback.update(state, residual, detection.link)
+        found = self.fallback.update(state, residual, detection.link, t)
         self.explained = all(c.explained for c in found) if found else False
         self._seen = [_Point(c.link, _to_local(state, c.link, c.point), "residual", c.spread) for c in found]
 
