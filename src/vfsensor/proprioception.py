@@ -214,10 +214,13 @@ class _Points:
         """Copies of the first point moved by (m, 3) link-frame offsets, keeping its frame."""
         m = len(offsets)
         local = self.local[0] + offsets
-        x, y, z = local[:, 0], local[:, 1], local[:, 2]
-        phi = np.column_stack([np.ones(m), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
+        x, y, z = local.T
+        phi = np.stack([np.ones(m), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z], axis=1)
         frame = np.broadcast_to(self.frame[:1], (m, 3, 3))
-        Y = np.concatenate([frame, np.cross(local[:, None, :], frame)], axis=2)
+        Y = np.empty((m, 3, 6))
+        Y[:, :, :3] = self.frame[0]
+        # r_a x c... as c x r_a = S(c) r_a: row a of the block is -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
+        Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
         return _Points(np.repeat(self.link[:1], m), local, frame, (phi, np.repeat(self.O[:1], m, axis=0), Y))
 
     def take(self, idx: Any) -> _Points:
@@ -274,12 +277,12 @@ def _cone_fit(H: Array, b: Array, rr: Any, friction: float, edges: Array, den: A
     Hr = H + (REGULARIZATION * H[:3].sum(axis=0) + 1e-300) * _DIAGONAL
     X = Hr[_COFACTOR[0]] * Hr[_COFACTOR[1]]
     cof = X[0::2] - X[1::2]  # the adjugate's 6 entries, in H's order
-    det = (Hr[[0, 3, 4]] * cof[[0, 3, 4]]).sum(axis=0)
+    det = (Hr[_FULL[0]] * cof[_FULL[0]]).sum(axis=0)
     det = np.where(np.abs(det) > 1e-300, det, np.inf)  # no information at all: F = 0
     F = (cof[_FULL] * b[None]).sum(axis=1) / det
     cost = rr - (b * F).sum(axis=0)
     out = np.hypot(F[1], F[2]) > friction * F[0] + 1e-9 * np.abs(F).sum(axis=0)
-    if np.any(out):  # the best on the cone's boundary: the best ray s d_k, s = d.b / d^T H d
+    if out.any():  # the best on the cone's boundary: the best ray s d_k, s = d.b / d^T H d
         gain = np.square(np.maximum(edges @ b, 0.0)) / (den @ Hr)  # (K, N)
         cost = np.where(out, rr - gain.max(axis=0), cost)
     return np.maximum(cost, 0.0)
@@ -307,6 +310,12 @@ def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
     Q, _ = np.linalg.qr(A)
     P = np.eye(len(A)) - Q @ Q.T
     return _make_tick(first, tick.Jw @ P, P @ tick.r, tick.R, tick.o)
+
+
+def _unique(idx: NDArray[np.intp]) -> NDArray[np.intp]:
+    """np.unique of an index array by a sort (a tenth of its time on a thousand indices)."""
+    idx = np.sort(idx)
+    return idx[np.concatenate(([True], idx[1:] != idx[:-1]))]
 
 
 def _stack(ticks: list[_Tick]) -> tuple[Array, ...]:
@@ -678,8 +687,9 @@ class ResidualLocalizer:
         points ranks among the best of all), then the best SEEDS others at distinct places: on
         different links or at least SEED_DISTANCE apart (two links meet at a joint: both
         sides are searched)."""
-        seeds = [s.start + int(np.argmin(cost[s])) for s in self.coarse.spans.values()
-                 if np.isfinite(cost[s]).any()]
+        spans = self.coarse.spans.values()
+        best = np.minimum.reduceat(cost, [s.start for s in spans])
+        seeds = [s.start + int(cost[s].argmin()) for s, m in zip(spans, best.tolist()) if m < np.inf]
         few = min(20 * SEEDS, len(cost) - 1)
         order = np.argpartition(cost, few)[:few]
         order = order[np.argsort(cost[order])]
@@ -709,7 +719,7 @@ class ResidualLocalizer:
         if not seeds:
             self._result = []
             return
-        fine_idx = np.unique(np.concatenate([self.neighbours[s] for s in seeds]))
+        fine_idx = _unique(np.concatenate([self.neighbours[s] for s in seeds]))
         self._units += BOOKKEEPING
         yield
         fine_cost = (yield from self._fine_costs(fine_idx)) if len(fine_idx) else np.zeros(0)
