@@ -15,7 +15,9 @@ the evidence of every tick adds up: the localizer keeps a sliding window of tick
 ``stride`` calls) and scores each candidate by its mean cost over the window, each tick with
 its own force. One tick pins a point only where the residual has 5 or more informative
 joints (3 force + 2 surface unknowns); over the motion, points that fit one configuration
-but not the next drop out, which pins contacts on proximal links too.
+but not the next drop out, which pins contacts on proximal links too. On a moving arm r is
+tau_ext through the observer's first-order filter, so it trails J^T F by about dr/dt / K_I:
+with ``lag`` = 1 / K_I each tick counts that as noise of its joints (``_tick``).
 
 Why a sliding-window least squares rather than a particle filter: every candidate keeps
 its exact score over the window (no resampling noise, no particle depletion), the set of
@@ -35,7 +37,9 @@ of rays s d(phi), s >= 0, each with the closed form s = d.b / d^T H d: the best 
 directions is taken.
 
 Search: coarse candidates (``spacing``) over the links the isolation allows, then the fine
-samples (``fine_spacing``) around the best distinct coarse ones, then a continuous pattern
+samples (``fine_spacing``) around the best coarse one of each link and the best distinct
+others (a link with few informative joints fits along a set thinner than the coarse
+spacing: none of its coarse candidates ranks high, its best must be searched), then a continuous pattern
 search in the tangent plane of the best (sub-millimetre steps); all samples with their
 frames and features, and neighbour lists, are precomputed in link frames at construction
 (meshes are sampled at the same spacings as primitives). The ``spread`` is the distance
@@ -61,7 +65,9 @@ which runs one (TICK_UNITS + STEP in all) to answer at once with the best of the
 candidates scored so far (a provisional point, with a spread as wide as the best few of them
 and the spacing of what was scored), and the search goes on over the next calls. A tick
 that arrives while the previous one's search is still running waits for it (a newer one
-replaces it). Other calls only re-evaluate the force at the located point.
+replaces it). Other calls only re-evaluate the force at the located point. A call with
+``answer=False`` (the sensor's, while the detector confirms a contact) gathers evidence and
+searches without forcing a step, so the contact's first call finds an answer under way.
 """
 
 from __future__ import annotations
@@ -345,8 +351,9 @@ class ResidualLocalizer:
             every 20 ms by default, a window of 0.64 s; consecutive ticks carry nearly the same information).
         rays: cone boundary directions tried when the best force lies outside the cone.
         slack: links proximal to the isolated one searched too (model error on a moving arm
-            can make a distal joint look loaded, so the isolation can be a link or two too
-            far: the benchmark's moving arms with realistic noise show both).
+            can make a distal joint look loaded, so the isolation can be up to three links
+            too far: of the benchmark's 120 pushes on moving arms with realistic noise, 31
+            were isolated 2 links too far, 11 three and 5 four).
         force_scale: prior standard deviation [N] of each force component of the reported
             forces (as ``estimate_forces``' ``method="map"``), so that a point that fits
             badly does not report an unbounded force.
@@ -363,7 +370,7 @@ class ResidualLocalizer:
 
     def __init__(self, robot: str | RobotModel, residual_std: Any = 0.05, friction: float = 0.5,
                  spacing: float = 0.02, fine_spacing: float = 0.004, max_contacts: int = 2,
-                 window: int = 32, stride: int = 20, rays: int = 12, slack: int = 2,
+                 window: int = 32, stride: int = 20, rays: int = 12, slack: int = 3,
                  force_scale: float = 50.0, lag: Any = None, budget: int | None = BUDGET) -> None:
         self.robot = RobotModel.load(robot)
         n = self.robot.n
