@@ -352,7 +352,7 @@ class ResidualLocalizer:
         rays: cone boundary directions tried when the best force lies outside the cone.
         slack: links proximal to the isolated one searched too (model error on a moving arm
             can make a distal joint look loaded, so the isolation can be up to three links
-            too far: of the benchmark's 120 pushes on moving arms with realistic noise, 31
+            too far: of the benchmark's 120 pushes on moving arms with realistic noise, 15
             were isolated 2 links too far, 11 three and 5 four).
         force_scale: prior standard deviation [N] of each force component of the reported
             forces (as ``estimate_forces``' ``method="map"``), so that a point that fits
