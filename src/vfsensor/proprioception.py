@@ -475,7 +475,8 @@ class ResidualLocalizer:
             self._P, self._g = np.full((W, n + 1, 60), 0.0), np.full((W, n + 1, 6), 0.0)
             self._rr, self._first = np.zeros(W), np.zeros(W, dtype=np.intp)
             self._coarse_cost = np.full((W, len(self.coarse.link)), np.inf)  # per-tick costs, by ring slot
-            self._fine_cost = np.full((W, len(self.fine.link)), np.inf)  # per-tick costs, when scored
+            # per-tick costs when scored, a sample's window in one row (its gather is contiguous)
+            self._fine_cost = np.full((len(self.fine.link), W), np.inf)
             self._upto = np.zeros(len(self.fine.link), dtype=np.intp)  # the tick count scored up to
         self._upto.fill(-1)
         self._ticks: list[_Tick] = []  # the window's ticks, oldest first
@@ -672,7 +673,7 @@ class ResidualLocalizer:
         per = max(2 * size // (2 * T + 1), 1)  # a sample costs half a unit more (its features gathered)
         for k in range(0, len(behind), per):
             sel = behind[k: k + per]
-            self._fine_cost[:T, sel] = self._costs(self.fine, ring, sel)
+            self._fine_cost[sel, :T] = self._costs(self.fine, ring, sel).T
             self._units += len(sel) // 2
             self._upto[sel] = self._count
             yield
@@ -681,12 +682,12 @@ class ResidualLocalizer:
         per = max(2 * size // 3, 1)
         for k in range(0, len(last), per):  # scored up to the previous tick: only the newest
             sel = last[k: k + per]
-            self._fine_cost[self._slot, sel] = self._costs(self.fine, newest, sel)[0]
+            self._fine_cost[sel, self._slot] = self._costs(self.fine, newest, sel)[0]
             self._units += len(sel) // 2
             yield
         self._upto[idx] = self._count
         self._units += T * len(idx) // 100  # the gather of the window's costs
-        return self._fine_cost[:T, idx].mean(axis=0)
+        return self._fine_cost[idx, :T].mean(axis=1)
 
     def _seeds(self, cost: Array) -> list[int]:
         """The best coarse candidate of every link searched (on a link with few informative
@@ -768,9 +769,14 @@ class ResidualLocalizer:
         seed's cost less the best fine sample's around it, the median of the seeds): where the
         set that fits is thinner than the spacing, coarse points miss it."""
         margin = best_cost + self._margin(best_cost, unknowns)
-        excess = [float(coarse[s] - fine_cost[np.searchsorted(fine_idx, self.neighbours[s])].min())
-                  for s in seeds if len(self.neighbours[s])]  # (fine_idx is sorted)
-        fits = coarse <= margin + max(float(np.median(excess)) if excess else 0.0, 0.0)
+        near_seeds = [s for s in seeds if len(self.neighbours[s])]
+        excess = 0.0
+        if near_seeds:  # each seed's cost less its best fine sample's (fine_idx is sorted)
+            around = [self.neighbours[s] for s in near_seeds]
+            starts = np.cumsum([0] + [len(a) for a in around[:-1]])
+            best_fine = np.minimum.reduceat(fine_cost[np.searchsorted(fine_idx, np.concatenate(around))], starts)
+            excess = max(float(np.median(coarse[near_seeds] - best_fine)), 0.0)
+        fits = coarse <= margin + excess
         fits[np.concatenate([self._patches[s] for s in seeds])] = False  # the fine samples covered these
         here = self._world(best, [0])[0]
         far = np.linalg.norm(self._world(self.coarse, np.flatnonzero(fits)) - here, axis=1) + self.spacing / 2
