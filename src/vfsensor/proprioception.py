@@ -596,6 +596,24 @@ class ResidualLocalizer:
             One contact, or two when one point cannot explain r and two can (each flagged
             ``explained`` or not); none until the first step of a contact has been scored.
         """
+        r = self._advance(state, residual, link, t, answer)
+        return self._report(state, r) if answer else []
+
+    def locate(self, state: ModelState, residual: Any, link: int, t: float | None = None,
+               answer: bool = True) -> list[tuple[int, Array, float]]:
+        """``update`` without the forces, for a caller that estimates them itself (the
+        sensor): the same evidence and search, and the points as (link, point in the link's
+        frame [m], spread [m]); whether they explain r is ``explained``."""
+        self._advance(state, residual, link, t, answer)
+        return [(int(pt.link[0]), pt.local[0], spread) for pt, spread in self._result] if answer else []
+
+    @property
+    def explained(self) -> bool:
+        """Whether the located points explain the residual within the noise."""
+        return bool(self._result) and self._explained
+
+    def _advance(self, state: ModelState, residual: Any, link: int, t: float | None, answer: bool) -> Array:
+        """The evidence of a call and the search within the budget; the checked residual."""
         if not isinstance(state, ModelState):
             raise InputError(f"state must be the tick's ModelState, got {type(state).__name__}")
         r = vector(residual, self.robot.n, "residual")
@@ -624,7 +642,7 @@ class ResidualLocalizer:
             self._add(self._pending)
             self._pending = None
         self._calls += 1
-        return self._report(state, r) if answer else []
+        return r
 
     def _add(self, tick: _Tick) -> None:
         """Store a tick in the ring of the window (overwriting the oldest); its coarse

@@ -537,7 +537,7 @@ class VirtualForceSensor:
                 link = self.detector.isolate(residual)
                 if link is not None:
                     self._locating = True
-                    self.fallback.update(state, residual, link, t, answer=False)
+                    self.fallback.locate(state, residual, link, t, answer=False)
                     return []
             if self._locating:
                 self._locating = False
@@ -548,7 +548,8 @@ class VirtualForceSensor:
             self._from_residual(t, state, residual, detection)
         elif self.cross_check and self.fallback is not None and detection.link is not None:
             self._locating = True  # the residual's own answer, to compare (and warm for an occlusion)
-            self._cross = [(c.point, c.spread) for c in self.fallback.update(state, residual, detection.link, t)]
+            self._cross = [(_to_world(state, link, local), spread)
+                           for link, local, spread in self.fallback.locate(state, residual, detection.link, t)]
         return self._seen
 
     def _local(self, link: int, point: Array, q0: Array | None, state: ModelState) -> Array:
@@ -652,9 +653,9 @@ class VirtualForceSensor:
         if detection.link is None or self.fallback is None:
             return
         self._locating = True
-        found = self.fallback.update(state, residual, detection.link, t)
-        self.explained = all(c.explained for c in found) if found else False
-        self._seen = [_Point(c.link, _to_local(state, c.link, c.point), "residual", c.spread) for c in found]
+        found = self.fallback.locate(state, residual, detection.link, t)
+        self.explained = self.fallback.explained
+        self._seen = [_Point(link, local, "residual", spread) for link, local, spread in found]
 
     def _look(self, state: ModelState, depth: Any, hands: Any) -> None:
         """Refresh the located contacts from a new camera frame or tracker reading."""
@@ -678,6 +679,12 @@ def _array(value: Any, name: str, n: int) -> Array:
 
 
 _AXES = np.eye(3)
+
+
+def _to_world(state: ModelState, link: int, local: Array) -> Array:
+    """A point [m] in the frame of link ``link`` (a valid index) in the base frame."""
+    R, o = state.frame(link)
+    return R @ local + o
 
 
 def _to_local(state: ModelState, link: int, point: Array) -> Array:
