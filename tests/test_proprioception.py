@@ -151,6 +151,25 @@ def test_the_observers_lag_is_counted_as_noise_on_a_moving_arm(lwr4: RobotModel)
     assert all(covered)
 
 
+def test_locate_gives_updates_points_without_the_forces(lwr4: RobotModel) -> None:
+    """``locate`` (the sensor's call) runs the same search as ``update``: the same points, in
+    link frames, the same spreads and verdict, call by call."""
+    a, b = ResidualLocalizer(lwr4, residual_std=0.01), ResidualLocalizer(lwr4, residual_std=0.01)
+    rng = np.random.default_rng(9)
+    q0, local, local_force = fixed_push(lwr4, rng, 5)
+    for k in range(60):
+        q = q0 + 0.2 * np.sin(0.05 * k + np.arange(7))
+        R, p = lwr4.link_placements(q)
+        r = fd_torque(lwr4, q, 5, R[5] @ local + p[5], R[5] @ local_force)
+        state = lwr4.update(q, np.zeros(7))
+        full, points = a.update(state, r, 5, 1e-3 * k), b.locate(state, r, 5, 1e-3 * k)
+        assert len(full) == len(points) and b.explained == all(c.explained for c in full)
+        for c, (link, at, spread) in zip(full, points):
+            assert c.link == link and c.spread == spread
+            np.testing.assert_allclose(state.to_world(link, at), c.point, atol=1e-12)
+    assert points
+
+
 def test_no_call_does_more_than_its_budget_and_the_first_answers(lwr4: RobotModel) -> None:
     """Real time (1 kHz, a tick of evidence every 20 calls): the work of every call, counted
     in candidates scored at a tick, stays within the budget, the first call of a contact
