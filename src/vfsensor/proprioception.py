@@ -225,7 +225,7 @@ class _Points:
         frame = np.broadcast_to(self.frame[:1], (m, 3, 3))
         Y = np.empty((m, 3, 6))
         Y[:, :, :3] = self.frame[0]
-        # r_a x c... as c x r_a = S(c) r_a: row a of the block is -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
+        # the lever block, row a: (c x r_a)^T = (S(c) r_a)^T = -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
         Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
         return _Points(np.repeat(self.link[:1], m), local, frame, (phi, np.repeat(self.O[:1], m, axis=0), Y))
 
