@@ -568,10 +568,8 @@ class VirtualForceSensor:
 
     def _estimate(self, state: ModelState, residual: Array, detection: Detection,
                   points: list[_Point]) -> tuple[list[EstimatedContact], ForceEstimate]:
-        links, world = [p.link for p in points], []
-        for p in points:  # the points, in the base frame at this tick
-            R, o = state.frame(p.link)
-            world.append(R @ p.local + o)
+        links = [p.link for p in points]
+        world = [_to_world(state, p.link, p.local) for p in points]  # the points, base frame, this tick
         forces = self._estimator.estimate(state, residual, links, world)
         std, point_cov = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
