@@ -54,7 +54,7 @@ def check_hands(hands: Any, name: str = "hands") -> Array:
         arr = arr.reshape(0, 3)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"{name} must have shape (k, 3) (k hand positions, base frame [m]), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{name} contain NaN or infinite values (rows "
                          f"{np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}): drop untracked hands first")
     return arr
@@ -95,8 +95,9 @@ class ContactLocalizer:
         if len(hands) == 0:
             return []
         res = self.surface.query(None, hands, placements)
-        return [LocatedContact(int(res.link[i]), res.point[i].copy(), float(res.distance[i]), hands[i].copy())
-                for i in range(len(hands)) if res.distance[i] <= self.max_distance and res.link[i] >= 1]
+        distance, link = res.distance.tolist(), res.link.tolist()
+        return [LocatedContact(link[i], res.point[i].copy(), distance[i], hands[i].copy())
+                for i in range(len(hands)) if distance[i] <= self.max_distance and link[i] >= 1]
 
 
 class Algorithm1Localizer:

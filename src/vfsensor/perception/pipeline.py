@@ -23,6 +23,21 @@ from vfsensor.perception.self_filter import FilterResult, SelfFilter
 Array = NDArray[np.float64]
 
 
+def _block_reduce(ufunc: np.ufunc, image: NDArray[np.floating], b: int, fill: float) -> NDArray[np.floating]:
+    """``ufunc`` (np.minimum / np.maximum) over the b x b pixel blocks of ``image`` (h, w), the
+    last partial blocks padded with ``fill``: (ceil(h / b), ceil(w / b)), rows then columns."""
+    h, w = image.shape
+    padded = np.full((-(-h // b) * b, -(-w // b) * b), fill, dtype=image.dtype)
+    padded[:h, :w] = image
+    rows = padded[0::b].copy()
+    for i in range(1, b):
+        ufunc(rows, padded[i::b], out=rows)
+    out = rows[:, 0::b].copy()
+    for j in range(1, b):
+        ufunc(out, rows[:, j::b], out=out)
+    return out
+
+
 @dataclass
 class FrameInfo:
     """What the last ``process`` call saw and how long each part took.
@@ -107,26 +122,29 @@ class DepthPerception:
         R = result.rendered
         dr = depth[r0:r1, c0:c1]
         # image-space prefilter: near the silhouette, at depths around the robot's
-        sil = np.isfinite(R)
-        z_near = float(np.min(R[sil])) if sil.any() else self.camera.max_depth
+        z_near = float(R.min())  # inf off the silhouette
+        if z_near == np.inf:
+            z_near = self.camera.max_depth
         reach = int(np.ceil(max(self.camera.fx, self.camera.fy) * self.human_distance / z_near)) + 1
         # on blocks of b x b pixels (their min / max), the window grown by a block: as
         # conservative, and b^2 times less work for a robot that fills the image
         b = max(1, reach // 6)
         h, w = R.shape
-        pad = ((0, -h % b), (0, -w % b))
-        Rn, Rf = np.pad(R, pad, constant_values=np.inf), np.pad(np.where(sil, R, -np.inf), pad, constant_values=-np.inf)
-        near = np.minimum.reduce([Rn[i::b, j::b] for i in range(b) for j in range(b)])
-        far = np.maximum.reduce([Rf[i::b, j::b] for i in range(b) for j in range(b)])
+        near = _block_reduce(np.minimum, R, b, np.inf)
+        far = _block_reduce(np.maximum, np.where(np.isfinite(R), R, -np.inf), b, -np.inf)
         size = 2 * (reach // b + 1) + 1
         lo = ndimage.minimum_filter(near, size=size, mode="constant", cval=np.inf)
         hi = ndimage.maximum_filter(far, size=size, mode="constant", cval=-np.inf)
+        # the depth bounds per block, the sensor's range folded in: two comparisons per pixel
+        lo = np.maximum(lo - self.human_distance, self.camera.min_depth)
+        hi = np.minimum(hi + self.human_distance, self.camera.max_depth)
         lo = np.repeat(np.repeat(lo, b, axis=0), b, axis=1)[:h, :w]
         hi = np.repeat(np.repeat(hi, b, axis=0), b, axis=1)[:h, :w]
-        with np.errstate(invalid="ignore"):
-            ok = (~result.robot[r0:r1, c0:c1]) & (dr >= lo - self.human_distance) & (dr <= hi + self.human_distance)
-            ok &= (dr >= self.camera.min_depth) & (dr <= self.camera.max_depth)
-        rows, cols = np.nonzero(ok)
+        with np.errstate(invalid="ignore"):  # NaN depths compare False: no reading
+            ok = dr >= lo
+            ok &= dr <= hi
+        ok &= ~result.robot[r0:r1, c0:c1]
+        rows, cols = np.divmod(np.flatnonzero(ok), w)  # flat indices: cheaper than a 2-D nonzero
         pts = self.camera.camera_to_base(self.camera.to_camera(depth, rows + r0, cols + c0))
         if self.min_height is not None:
             pts = pts[pts[:, 2] >= self.min_height]  # the floor / table the robot stands on

@@ -394,20 +394,26 @@ class _MeshSet:
         idx = idx[near]
         idx = np.where(idx == self.tree.n, idx[:, :1], idx)  # fewer than k within reach: repeat the nearest
         tri = self.tri_of[idx]  # (m, k)
-        v = self.vertices[:, :, tri]  # (3 vertices, 3, m, k)
-        x = local[:, near, None]  # (3, m, 1)
-        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, m, k)
+        # neighbouring tree points often share a triangle: each (point, triangle) pair is solved once
+        rows = np.arange(len(near))
+        count = self.vertices.shape[2]
+        pair, inverse = np.unique(rows[:, None] * count + tri, return_inverse=True)
+        inverse = inverse.reshape(tri.shape)
+        row, tri = np.divmod(pair, count)
+        v = self.vertices[:, :, tri]  # (3 vertices, 3, pairs)
+        x = local[:, near[row]]  # (3, pairs)
+        c = closest_on_triangles(x, v[0], v[1], v[2])  # (3, pairs)
         diff = x - c
         d = np.sqrt(np.square(diff).sum(axis=0))
         n_tri = self.normals[:, tri]
         # among equally close candidates (a shared edge or vertex) the most face-on one decides the side
         facing = np.abs((diff * n_tri).sum(axis=0)) / np.maximum(d, 1e-12)
-        score = np.where(d <= d.min(axis=1, keepdims=True) + 1e-9, facing, -1.0)
-        j = np.argmax(score, axis=1)
-        rows = np.arange(len(near))
-        best_d, best_diff, best_n = d[rows, j], diff[:, rows, j], n_tri[:, rows, j]
+        d_k = d[inverse]  # (m, k)
+        score = np.where(d_k <= d_k.min(axis=1, keepdims=True) + 1e-9, facing[inverse], -1.0)
+        best = inverse[rows, np.argmax(score, axis=1)]
+        best_d, best_diff, best_n = d[best], diff[:, best], n_tri[:, best]
         inside = (best_diff * best_n).sum(axis=0) < 0
-        point[:, near] = c[:, rows, j]
+        point[:, near] = c[:, best]
         normal[:, near] = np.where(best_d > 1e-9, np.where(inside, -best_diff, best_diff) / np.maximum(best_d, 1e-12),
                                    best_n)
         distance[near] = np.where(inside, -best_d, best_d)
@@ -510,14 +516,23 @@ class RobotSurface:
                                                           self._bounds):
             RT = R.transpose(0, 2, 1)
             local = RT @ pts_T - RT @ t[:, :, None]  # (P, 3, N): R^T (x - t)
-            if reach is not None:  # what the bounding spheres leave within reach
-                m = np.sqrt(np.square(local).sum(axis=1)) < reach + bound[:, None]
-                prims, idx = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
-                if len(prims) == 0 or len(idx) == 0:
+            if reach is not None:  # only the (primitive, point) pairs the bounding spheres leave within reach
+                prims, idx = np.nonzero(np.sqrt(np.square(local).sum(axis=1)) < reach + bound[:, None])
+                if len(prims) == 0:
                     continue
-                local, R, t, size, link = local[prims][:, :, idx], R[prims], t[prims], size[prims], link[prims]
-            else:
-                idx = np.arange(N)
+                c, d, n = _CLOSEST[kind](local[prims, :, idx].T[:, :, None], size[prims])  # (3, pairs, 1)
+                d = d[:, 0]
+                # each point's nearest pair; among equals the first primitive, as argmin (a stable sort)
+                order = np.lexsort((d, idx))
+                first = order[np.flatnonzero(np.diff(idx[order], prepend=-1))]
+                first = first[d[first] < best_d[idx[first]]]
+                kb, rows = prims[first], idx[first]
+                best_d[rows] = d[first]
+                best_c[rows] = (R[kb] @ c[:, first, 0].T[:, :, None])[:, :, 0] + t[kb]
+                best_n[rows] = (R[kb] @ n[:, first, 0].T[:, :, None])[:, :, 0]
+                best_l[rows] = link[kb]
+                continue
+            idx = np.arange(N)
             c, d, n = _CLOSEST[kind](local.transpose(1, 0, 2), size)
             k = np.argmin(d, axis=0)
             cols = np.arange(len(idx))
