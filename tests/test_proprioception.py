@@ -58,7 +58,7 @@ def test_one_tick_pins_a_contact_with_five_or_more_informative_joints(
         lwr4: RobotModel, localizer: ResidualLocalizer, link: int) -> None:
     rng = np.random.default_rng(link)
     errors, force_errors, right = [], [], 0
-    for _ in range(5):
+    for _ in range(8):
         q = random_q(lwr4, rng)
         point, normal = surface_points(lwr4, q, link, 1, rng)
         force = push(normal[0], rng)
@@ -69,8 +69,11 @@ def test_one_tick_pins_a_contact_with_five_or_more_informative_joints(
         errors.append(np.linalg.norm(found[0].point - point[0]))
         force_errors.append(np.linalg.norm(found[0].force - force) / np.linalg.norm(force))
         assert errors[-1] <= found[0].spread + SPACING  # the truth is within the spread
-    assert np.median(errors) < 2e-3 and right >= 4
-    assert np.median(force_errors) < 0.02
+    # exact, every one: the search also starts where the tick's lines of action enter the link
+    # (the basin is narrower than the fine spacing; without those starts 3 of these 24 pushes
+    # were found 1.7-11 cm off)
+    assert max(errors) < 5e-4 and right >= 7
+    assert max(force_errors) < 0.01
 
 
 def test_friction_cone_picks_the_entry_point_not_the_exit(lwr4: RobotModel, localizer: ResidualLocalizer) -> None:

@@ -40,7 +40,11 @@ Search: coarse candidates (``spacing``) over the links the isolation allows, the
 samples (``fine_spacing``) around the best coarse one of each link and the best distinct
 others (a link with few informative joints fits along a set thinner than the coarse
 spacing: none of its coarse candidates ranks high, its best must be searched), then a continuous pattern
-search in the tangent plane of the best (sub-millimetre steps); all samples with their
+search in the tangent plane of the best (sub-millimetre steps), and from where the newest
+tick's lines of action enter their links (``_lines``: on a link with 5 or more informative
+joints one tick pins the point, and its basin is then narrower than the fine spacing: a
+millimetre of lever costs tens of chi-square units, so the samples around it score badly
+and the best of them was often elsewhere); all samples with their
 frames and features, and neighbour lists, are precomputed in link frames at construction
 (meshes are sampled at the same spacings as primitives). The ``spread`` is the distance
 from the reported point to the farthest evaluated point whose mean cost is within a
@@ -92,6 +96,7 @@ Array = NDArray[np.float64]
 CONSISTENT = 9.21  # chi-square 99 % quantile with 2 degrees of freedom (a point on a surface)
 EXPLAINED_SIGMAS = 4.0  # a misfit within dof + 4 sqrt(2 dof) (chi-square units) is noise
 SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides the best of each link
+ENTRY = 0.3  # cosine of the angle between the force and a point's inward normal, at least, for a line's entry
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
 NEIGHBOURHOOD = 1.2  # fine samples within this many coarse spacings of a coarse one are its neighbours
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
@@ -169,6 +174,7 @@ class _Tick:
     o: Array  # (n + 1, 3)
     Jw: Array = field(repr=False)  # (n + 1, 6, n): whitened link Jacobians, base frame
     r: Array = field(repr=False)  # (n,) whitened residual
+    G: Array = field(repr=False)  # (n + 1, 6, 6): J_i W^2 J_i^T, link frames (g = J_i W^2 r)
     isolated: int = 0  # the detector's isolated link
 
 
@@ -305,7 +311,7 @@ def _make_tick(first: int, Jw: Array, rw: Array, R: Array, o: Array) -> _Tick:
     L, n = len(R), Jw.shape[2]
     local = (R.transpose(0, 2, 1)[:, None] @ Jw.reshape(L, 2, 3, n)).reshape(L, 6, n)  # link frames
     G = local @ local.transpose(0, 2, 1)
-    return _Tick(first, G.reshape(len(G), 36) @ _FEATURES, local @ rw, float(rw @ rw), R, o, Jw, rw)
+    return _Tick(first, G.reshape(len(G), 36) @ _FEATURES, local @ rw, float(rw @ rw), R, o, Jw, rw, G)
 
 
 def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
@@ -316,6 +322,51 @@ def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
     Q, _ = np.linalg.qr(A)
     P = np.eye(len(A)) - Q @ Q.T
     return _make_tick(first, tick.Jw @ P, P @ tick.r, tick.R, tick.o)
+
+
+def _lines(tick: _Tick, rank_tol: float = 1e-9) -> list[tuple[int, Array, Array]]:
+    """The lines of action that explain a tick's residual, per link i >= first whose whitened
+    J_i has rank 5 or more: the wrench w = (F, m) about the link origin fitting g = G w (G, g
+    in the link frame), with the rank-5 null direction v chosen so that F.m = 0 (a pure force:
+    up to two roots of a quadratic, or its least pitch when it has none); a full-rank
+    wrench's central axis otherwise.
+
+    Returns:
+        (link, p0 (3,), unit direction (3,) of F), link frames: the lines p0 + s direction.
+    """
+    joints = np.count_nonzero(tick.Jw.any(axis=1), axis=1)  # (n + 1,) joints that move each link
+    links = np.flatnonzero(joints >= 5)
+    links = links[links >= tick.first]
+    if not len(links):
+        return []
+    lam, V = np.linalg.eigh(tick.G[links])  # ascending
+    informative = lam > rank_tol * lam[:, -1:]
+    rank = informative.sum(axis=1)
+    inverse = np.where(informative, 1.0 / np.where(informative, lam, 1.0), 0.0)
+    w0 = (V @ (inverse * (V.transpose(0, 2, 1) @ tick.g[links, :, None])[:, :, 0])[:, :, None])[:, :, 0]
+    v = V[:, :, 0]
+    a2 = (v[:, :3] * v[:, 3:]).sum(axis=1)  # (w0 + a v) pure: a2 a^2 + a1 a + a0 = 0
+    a1 = (w0[:, :3] * v[:, 3:] + v[:, :3] * w0[:, 3:]).sum(axis=1)
+    a0 = (w0[:, :3] * w0[:, 3:]).sum(axis=1)
+    disc = a1 * a1 - 4 * a2 * a0
+    # the roots without cancellation (a2 is ~0 when v is itself a pure force: one root is far)
+    q = -0.5 * (a1 + np.copysign(np.sqrt(np.maximum(disc, 0.0)), a1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.stack([np.where(disc >= 0, a0 / q, -a1 / (2 * a2)), q / a2], axis=1)  # (L, 2)
+    five, six = rank == 5, rank >= 6
+    alpha[six] = 0.0
+    # one line at full rank, or where no pure force fits exactly (the least pitch)
+    keep = np.isfinite(alpha) & np.stack([five | six, five & (disc >= 0)], axis=1)
+    alpha[~keep] = 0.0
+    w = w0[:, None] + alpha[:, :, None] * v[:, None]  # (L, 2, 6)
+    F, m = w[keep, :3], w[keep, 3:]
+    f2 = (F * F).sum(axis=1)
+    ok = f2 > 0
+    F, m, f2 = F[ok], m[ok], f2[ok]
+    p0 = np.cross(F, m) / f2[:, None]
+    d = F / np.sqrt(f2)[:, None]
+    which = np.broadcast_to(links[:, None], keep.shape)[keep][ok]
+    return list(zip(which.tolist(), p0, d))
 
 
 def _unique(idx: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -406,6 +457,7 @@ class ResidualLocalizer:
         # and the coarse ones whose patches they cover (the spread's "searched" places)
         self.neighbours: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         self._patches: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
+        self._square_norms = np.einsum("ij,ij->i", self.fine.local, self.fine.local)  # (for _line_points)
         for i in range(n + 1):
             fine_idx = np.flatnonzero(self.fine.link == i)
             coarse_idx = np.flatnonzero(self.coarse.link == i)
@@ -732,6 +784,35 @@ class ResidualLocalizer:
             free &= ~near[k]
         return seeds
 
+    def _line_points(self, tick: _Tick) -> Generator[None, None, list[_Points]]:
+        """Where the lines of action of a tick (``_lines``) enter their links: per line, the
+        fine sample nearest it among those whose inward normal the force points along
+        (``ENTRY``), within the coarse spacing, moved in its tangent plane onto the line.
+        Where one tick pins the point (5 or more informative joints) its basin is narrower
+        than the fine spacing (a millimetre of lever costs tens of chi-square units), so
+        neither the coarse ranking nor the fine samples find it reliably; the line does."""
+        found: list[_Points] = []
+        lines = _lines(tick)
+        self._units += BOOKKEEPING
+        yield
+        for link, p0, d in lines:
+            self._units += BOOKKEEPING // 2
+            yield
+            span = self.fine.spans.get(link)
+            if span is None:
+                continue
+            local, inward = self.fine.local[span], self.fine.frame[span, 0]
+            along = local @ d
+            # squared distance to the line (p0 is its foot from the link origin: p0 . d = 0)
+            off = self._square_norms[span] - 2 * (local @ p0) + p0 @ p0 - along * along
+            off[inward @ d < ENTRY] = np.inf
+            k = int(np.argmin(off))
+            if not off[k] <= self.spacing**2:
+                continue
+            x, normal = local[k] - p0, inward[k]  # the line's crossing of the sample's tangent plane
+            found.append(self.fine.take([span.start + k]).moved((d * float(x @ normal) / float(d @ normal) - x)[None]))
+        return found
+
     def _world(self, pts: _Points, idx: Any) -> Array:
         tick = self._ticks[-1]
         link = pts.link[idx]
@@ -749,16 +830,21 @@ class ResidualLocalizer:
         self._units += BOOKKEEPING
         yield
         fine_cost = (yield from self._fine_costs(fine_idx)) if len(fine_idx) else np.zeros(0)
-        k = int(np.argmin(fine_cost)) if len(fine_idx) else -1
-        if k < 0 or coarse.min() < fine_cost[k]:
-            best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
-        else:
-            step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
-            some = _stack(self._ticks[::-1][::step][::-1])
+        yield
+        # refined: the best fine sample and where each line of action enters; the best of them
+        starts = ([(self.fine.take([fine_idx[int(np.argmin(fine_cost))]]), float(fine_cost.min()))]
+                  if len(fine_idx) else [])
+        starts += [(pt, np.inf) for pt in (yield from self._line_points(self._ticks[-1]))]
+        best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
+        step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
+        some = _stack(self._ticks[::-1][::step][::-1])
+        for start, before in starts:
             yield
-            best, _ = yield from self._refine(self.fine.take([fine_idx[k]]), np.inf, some)
-            best_cost = min(float(self._costs(best, self._ring()).mean()), float(fine_cost[k]))
-            yield
+            pt, _ = yield from self._refine(start, np.inf, some)
+            cost = min(float(self._costs(pt, self._ring()).mean()), before)
+            if cost <= best_cost:
+                best, best_cost = pt, cost
+        yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
         spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
         self._units += BOOKKEEPING
