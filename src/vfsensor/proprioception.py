@@ -324,49 +324,48 @@ def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
     return _make_tick(first, tick.Jw @ P, P @ tick.r, tick.R, tick.o)
 
 
-def _lines(tick: _Tick, rank_tol: float = 1e-9) -> list[tuple[int, Array, Array]]:
-    """The lines of action that explain a tick's residual, per link i >= first whose whitened
-    J_i has rank 5 or more: the wrench w = (F, m) about the link origin fitting g = G w (G, g
-    in the link frame), with the rank-5 null direction v chosen so that F.m = 0 (a pure force:
-    up to two roots of a quadratic, or its least pitch when it has none); a full-rank
-    wrench's central axis otherwise.
+def _lines(tick: _Tick, links: NDArray[np.intp], rank_tol: float = 1e-9) -> list[tuple[int, Array, Array]]:
+    """The lines of action that explain a tick's residual on ``links`` (those moved by 5 or
+    more joints; the ones >= the tick's first are used): the wrench w = (F, m) about the link
+    origin fitting g = G w (G, g in the link frame), with a rank-5 G's null direction v added
+    so that F.m = 0 (a pure force: the roots of a quadratic, or its least pitch when it has
+    none); a full-rank wrench's central axis otherwise.
 
     Returns:
         (link, p0 (3,), unit direction (3,) of F), link frames: the lines p0 + s direction.
     """
-    joints = np.count_nonzero(tick.Jw.any(axis=1), axis=1)  # (n + 1,) joints that move each link
-    links = np.flatnonzero(joints >= 5)
     links = links[links >= tick.first]
     if not len(links):
         return []
     lam, V = np.linalg.eigh(tick.G[links])  # ascending
     informative = lam > rank_tol * lam[:, -1:]
-    rank = informative.sum(axis=1)
-    inverse = np.where(informative, 1.0 / np.where(informative, lam, 1.0), 0.0)
-    w0 = (V @ (inverse * (V.transpose(0, 2, 1) @ tick.g[links, :, None])[:, :, 0])[:, :, None])[:, :, 0]
-    v = V[:, :, 0]
-    a2 = (v[:, :3] * v[:, 3:]).sum(axis=1)  # (w0 + a v) pure: a2 a^2 + a1 a + a0 = 0
-    a1 = (w0[:, :3] * v[:, 3:] + v[:, :3] * w0[:, 3:]).sum(axis=1)
-    a0 = (w0[:, :3] * w0[:, 3:]).sum(axis=1)
-    disc = a1 * a1 - 4 * a2 * a0
-    # the roots without cancellation (a2 is ~0 when v is itself a pure force: one root is far)
-    q = -0.5 * (a1 + np.copysign(np.sqrt(np.maximum(disc, 0.0)), a1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        alpha = np.stack([np.where(disc >= 0, a0 / q, -a1 / (2 * a2)), q / a2], axis=1)  # (L, 2)
-    five, six = rank == 5, rank >= 6
-    alpha[six] = 0.0
-    # one line at full rank, or where no pure force fits exactly (the least pitch)
-    keep = np.isfinite(alpha) & np.stack([five | six, five & (disc >= 0)], axis=1)
-    alpha[~keep] = 0.0
-    w = w0[:, None] + alpha[:, :, None] * v[:, None]  # (L, 2, 6)
-    F, m = w[keep, :3], w[keep, 3:]
-    f2 = (F * F).sum(axis=1)
-    ok = f2 > 0
-    F, m, f2 = F[ok], m[ok], f2[ok]
-    p0 = np.cross(F, m) / f2[:, None]
-    d = F / np.sqrt(f2)[:, None]
-    which = np.broadcast_to(links[:, None], keep.shape)[keep][ok]
-    return list(zip(which.tolist(), p0, d))
+    y = np.where(informative, (tick.g[links, None, :] @ V)[:, 0] / np.where(informative, lam, 1.0), 0.0)
+    w0 = (V @ y[:, :, None])[:, :, 0]  # the least-norm wrench
+    out = []
+    # per link in floats: a handful of scalars each (NumPy's per-call cost would be most of it)
+    for i, w, v, rank in zip(links.tolist(), w0.tolist(), V[:, :, 0].tolist(), informative.sum(axis=1).tolist()):
+        if rank < 5:
+            continue
+        roots = [0.0]
+        if rank == 5:  # F(a).m(a) = a2 a^2 + a1 a + a0 for w + a v
+            a2 = v[0] * v[3] + v[1] * v[4] + v[2] * v[5]
+            a1 = w[0] * v[3] + w[1] * v[4] + w[2] * v[5] + v[0] * w[3] + v[1] * w[4] + v[2] * w[5]
+            a0 = w[0] * w[3] + w[1] * w[4] + w[2] * w[5]
+            disc = a1 * a1 - 4 * a2 * a0
+            if disc >= 0:  # without cancellation (a2 is ~0 when v is itself a pure force: a far root)
+                q = -0.5 * (a1 + math.copysign(math.sqrt(disc), a1))
+                roots = [a0 / q if q else 0.0] + ([q / a2] if a2 else [])
+            elif a2:
+                roots = [-a1 / (2 * a2)]
+        for a in roots:
+            fx, fy, fz = w[0] + a * v[0], w[1] + a * v[1], w[2] + a * v[2]
+            mx, my, mz = w[3] + a * v[3], w[4] + a * v[4], w[5] + a * v[5]
+            f2 = fx * fx + fy * fy + fz * fz
+            if f2 > 0:
+                f = math.sqrt(f2)
+                out.append((i, np.array([fy * mz - fz * my, fz * mx - fx * mz, fx * my - fy * mx]) / f2,
+                            np.array([fx / f, fy / f, fz / f])))
+    return out
 
 
 def _unique(idx: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -458,6 +457,9 @@ class ResidualLocalizer:
         self.neighbours: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         self._patches: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         self._square_norms = np.einsum("ij,ij->i", self.fine.local, self.fine.local)  # (for _line_points)
+        # the links 5 or more joints move (a joint moves a link iff its column of the link's Jacobian is not 0)
+        moved_by = self.robot.update(np.clip(np.zeros(n), self.robot.lower, self.robot.upper), np.zeros(n)).jacobians
+        self._line_links = np.flatnonzero(np.count_nonzero(moved_by.any(axis=1), axis=1) >= 5)
         for i in range(n + 1):
             fine_idx = np.flatnonzero(self.fine.link == i)
             coarse_idx = np.flatnonzero(self.coarse.link == i)
@@ -792,7 +794,7 @@ class ResidualLocalizer:
         than the fine spacing (a millimetre of lever costs tens of chi-square units), so
         neither the coarse ranking nor the fine samples find it reliably; the line does."""
         found: list[_Points] = []
-        lines = _lines(tick)
+        lines = _lines(tick, self._line_links)
         self._units += BOOKKEEPING
         yield
         for link, p0, d in lines:
