@@ -235,6 +235,14 @@ class _Points:
         Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
         return _Points(np.repeat(self.link[:1], m), local, frame, (phi, np.repeat(self.O[:1], m, axis=0), Y))
 
+    @staticmethod
+    def concat(parts: list[_Points]) -> _Points:
+        """The points of ``parts`` one after the other (sorted by link if they are)."""
+        return _Points(np.concatenate([p.link for p in parts]), np.concatenate([p.local for p in parts]),
+                       np.concatenate([p.frame for p in parts]),
+                       (np.concatenate([p.phi for p in parts]), np.concatenate([p.O for p in parts]),
+                        np.concatenate([p.Y for p in parts])))
+
     def take(self, idx: Any) -> _Points:
         """A subset (indices in increasing order keep it sorted by link)."""
         idx = np.asarray(idx, dtype=np.intp)
@@ -836,10 +844,12 @@ class ResidualLocalizer:
         # refined: the best fine sample and where each line of action enters; the best of them
         starts = ([(self.fine.take([fine_idx[int(np.argmin(fine_cost))]]), float(fine_cost.min()))]
                   if len(fine_idx) else [])
-        starts += [(pt, np.inf) for pt in (yield from self._line_points(self._ticks[-1]))]
         best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
         step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
         some = _stack(self._ticks[::-1][::step][::-1])
+        lines = yield from self._line_points(self._ticks[-1])
+        if lines:  # the one that fits best (the others are lines of links not touched)
+            starts.append((lines[int(np.argmin(self._costs(_Points.concat(lines), some).mean(axis=0)))], np.inf))
         for start, before in starts:
             yield
             pt, _ = yield from self._refine(start, np.inf, some)
