@@ -39,14 +39,15 @@ directions is taken.
 Search: coarse candidates (``spacing``) over the links the isolation allows, then the fine
 samples (``fine_spacing``) around the best coarse one of each link and the best distinct
 others (a link with few informative joints fits along a set thinner than the coarse
-spacing: none of its coarse candidates ranks high, its best must be searched), then a continuous pattern
-search in the tangent plane of the best (sub-millimetre steps), and from where the newest
-tick's lines of action enter their links (``_lines``: on a link with 5 or more informative
-joints one tick pins the point, and its basin is then narrower than the fine spacing: a
-millimetre of lever costs tens of chi-square units, so the samples around it score badly
-and the best of them was often elsewhere); all samples with their
-frames and features, and neighbour lists, are precomputed in link frames at construction
-(meshes are sampled at the same spacings as primitives). The ``spread`` is the distance
+spacing: none of its coarse candidates ranks high, its best must be searched), then a
+continuous pattern search in the tangent plane (sub-millimetre steps) from the best of
+them and from where the newest tick's line of action enters its link (``_lines``, the line
+that fits the window best: on a link with 5 or more informative joints one tick pins the
+point, and its basin is then narrower than the fine spacing, a millimetre of lever costing
+tens of chi-square units, so the samples around it score badly and the best of them was
+often elsewhere); all samples with their frames and features, and neighbour lists, are
+precomputed in link frames at construction (meshes are sampled at the same spacings as
+primitives). The ``spread`` is the distance
 from the reported point to the farthest evaluated point whose mean cost is within a
 chi-square(2) 99 % margin of the best (scaled by the best's reduced misfit when that exceeds
 1: a moving arm's model and lag errors; a coarse point counts half the coarse spacing
@@ -841,7 +842,7 @@ class ResidualLocalizer:
         yield
         fine_cost = (yield from self._fine_costs(fine_idx)) if len(fine_idx) else np.zeros(0)
         yield
-        # refined: the best fine sample and where each line of action enters; the best of them
+        # refined: the best fine sample and where the best line of action enters; the best of them
         starts = ([(self.fine.take([fine_idx[int(np.argmin(fine_cost))]]), float(fine_cost.min()))]
                   if len(fine_idx) else [])
         best, best_cost = self.coarse.take([int(np.argmin(coarse))]), float(coarse.min())
