@@ -72,7 +72,7 @@ def test_one_tick_pins_a_contact_with_five_or_more_informative_joints(
     # exact, every one: the search also starts where the tick's lines of action enter the link
     # (the basin is narrower than the fine spacing; without those starts 3 of these 24 pushes
     # were found 1.7-11 cm off)
-    assert max(errors) < 5e-4 and right >= 7
+    assert max(errors) < 1e-4 and right >= 7
     assert max(force_errors) < 0.01
 
 

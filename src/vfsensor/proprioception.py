@@ -165,7 +165,7 @@ class _Tick:
     """One tick of evidence, per link i >= first in link i's own frame: H(c) = phi(c) @ P_i
     (the 3 x 3 normal matrix of a point c, its 6 entries ``_SYM``, from the point's quadratic
     features phi), and b(c) = B(c)^T g_i (g = [g_v; g_w]); the link frames; the whitened link
-    Jacobians for pairs."""
+    Jacobians for pairs; the links' normal matrices G_i for the lines of action."""
 
     first: int
     P: Array  # (n + 1, 60): (10 features x 6 entries), flattened
@@ -335,13 +335,16 @@ def _deflated(tick: _Tick, link: int, local: Array, first: int = 1) -> _Tick:
 
 def _lines(tick: _Tick, links: NDArray[np.intp], rank_tol: float = 1e-9) -> list[tuple[int, Array, Array]]:
     """The lines of action that explain a tick's residual on ``links`` (those moved by 5 or
-    more joints; the ones >= the tick's first are used): the wrench w = (F, m) about the link
-    origin fitting g = G w (G, g in the link frame), with a rank-5 G's null direction v added
-    so that F.m = 0 (a pure force: the roots of a quadratic, or its least pitch when it has
-    none); a full-rank wrench's central axis otherwise.
+    more joints; the ones >= the tick's first are used): the least-norm wrench w = (F, m)
+    about the link origin fitting g = G w (G, g in the link frame), plus the multiple a of
+    G's least-observed eigenvector v (null on a 5-joint link) that makes it a pure force,
+    F.m = 0 (the roots of a quadratic in a; where it has none, the a of the least |F.m|).
+    Noise-free, one of them is the true line; with noise, moving along v is the cheapest
+    correction (the residual barely sees it).
 
     Returns:
-        (link, p0 (3,), unit direction (3,) of F), link frames: the lines p0 + s direction.
+        (link, p0 (3,) [m], unit direction d (3,) of F), link frame: the lines p0 + s d,
+        p0 the foot of the perpendicular from the link origin (p0 . d = 0).
     """
     links = links[links >= tick.first]
     if not len(links):
@@ -349,28 +352,27 @@ def _lines(tick: _Tick, links: NDArray[np.intp], rank_tol: float = 1e-9) -> list
     lam, V = np.linalg.eigh(tick.G[links])  # ascending
     informative = lam > rank_tol * lam[:, -1:]
     y = np.where(informative, (tick.g[links, None, :] @ V)[:, 0] / np.where(informative, lam, 1.0), 0.0)
-    w0 = (V @ y[:, :, None])[:, :, 0]  # the least-norm wrench
+    w0 = (V @ y[:, :, None])[:, :, 0]
     out = []
     # per link in floats: a handful of scalars each (NumPy's per-call cost would be most of it)
     for i, w, v, rank in zip(links.tolist(), w0.tolist(), V[:, :, 0].tolist(), informative.sum(axis=1).tolist()):
         if rank < 5:
             continue
-        roots = [0.0]
-        if rank == 5:  # F(a).m(a) = a2 a^2 + a1 a + a0 for w + a v
-            a2 = v[0] * v[3] + v[1] * v[4] + v[2] * v[5]
-            a1 = w[0] * v[3] + w[1] * v[4] + w[2] * v[5] + v[0] * w[3] + v[1] * w[4] + v[2] * w[5]
-            a0 = w[0] * w[3] + w[1] * w[4] + w[2] * w[5]
-            disc = a1 * a1 - 4 * a2 * a0
-            if disc >= 0:  # without cancellation (a2 is ~0 when v is itself a pure force: a far root)
-                q = -0.5 * (a1 + math.copysign(math.sqrt(disc), a1))
-                roots = [a0 / q if q else 0.0] + ([q / a2] if a2 else [])
-            elif a2:
-                roots = [-a1 / (2 * a2)]
+        # F(a).m(a) = a2 a^2 + a1 a + a0 for w + a v
+        a2 = v[0] * v[3] + v[1] * v[4] + v[2] * v[5]
+        a1 = w[0] * v[3] + w[1] * v[4] + w[2] * v[5] + v[0] * w[3] + v[1] * w[4] + v[2] * w[5]
+        a0 = w[0] * w[3] + w[1] * w[4] + w[2] * w[5]
+        disc = a1 * a1 - 4 * a2 * a0
+        if disc >= 0:  # without cancellation (a2 is ~0 when v is itself a pure force: a far root)
+            q = -0.5 * (a1 + math.copysign(math.sqrt(disc), a1))
+            roots = [a0 / q if q else 0.0] + ([q / a2] if a2 else [])
+        else:  # (then a2 != 0)
+            roots = [-a1 / (2 * a2)]
         for a in roots:
             fx, fy, fz = w[0] + a * v[0], w[1] + a * v[1], w[2] + a * v[2]
             mx, my, mz = w[3] + a * v[3], w[4] + a * v[4], w[5] + a * v[5]
             f2 = fx * fx + fy * fy + fz * fz
-            if f2 > 0:
+            if f2 > 0 and math.isfinite(f2):
                 f = math.sqrt(f2)
                 out.append((i, np.array([fy * mz - fz * my, fz * mx - fx * mz, fx * my - fy * mx]) / f2,
                             np.array([fx / f, fy / f, fz / f])))
@@ -801,7 +803,11 @@ class ResidualLocalizer:
         (``ENTRY``), within the coarse spacing, moved in its tangent plane onto the line.
         Where one tick pins the point (5 or more informative joints) its basin is narrower
         than the fine spacing (a millimetre of lever costs tens of chi-square units), so
-        neither the coarse ranking nor the fine samples find it reliably; the line does."""
+        neither the coarse ranking nor the fine samples find it reliably; the line does.
+
+        Returns:
+            one single-point _Points per line that enters its link (a step per line).
+        """
         found: list[_Points] = []
         lines = _lines(tick, self._line_links)
         self._units += BOOKKEEPING
@@ -849,12 +855,14 @@ class ResidualLocalizer:
         step = -(-len(self._ticks) // REFINE_TICKS)  # at most REFINE_TICKS of the window, newest kept
         some = _stack(self._ticks[::-1][::step][::-1])
         lines = yield from self._line_points(self._ticks[-1])
-        if lines:  # the one that fits best (the others are lines of links not touched)
+        if lines:  # the one that fits best (each of one point): of the other roots and links
             starts.append((lines[int(np.argmin(self._costs(_Points.concat(lines), some).mean(axis=0)))], np.inf))
         for start, before in starts:
             yield
             pt, _ = yield from self._refine(start, np.inf, some)
-            cost = min(float(self._costs(pt, self._ring()).mean()), before)
+            cost = float(self._costs(pt, self._ring()).mean())
+            if before < cost:  # refined on part of the window, worse over all of it: the start stands
+                pt, cost = start, before
             if cost <= best_cost:
                 best, best_cost = pt, cost
         yield
