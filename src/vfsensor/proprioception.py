@@ -468,9 +468,8 @@ class ResidualLocalizer:
         self.neighbours: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         self._patches: list[NDArray[np.intp]] = [np.zeros(0, np.intp)] * len(self.coarse.link)
         self._square_norms = np.einsum("ij,ij->i", self.fine.local, self.fine.local)  # (for _line_points)
-        # the links 5 or more joints move (a joint moves a link iff its column of the link's Jacobian is not 0)
-        moved_by = self.robot.update(np.clip(np.zeros(n), self.robot.lower, self.robot.upper), np.zeros(n)).jacobians
-        self._line_links = np.flatnonzero(np.count_nonzero(moved_by.any(axis=1), axis=1) >= 5)
+        # the links 5 or more joints move (the joints that support each, the universe left out)
+        self._line_links = np.flatnonzero([len(s) - 1 >= 5 for s in self.robot.pin.supports])
         for i in range(n + 1):
             fine_idx = np.flatnonzero(self.fine.link == i)
             coarse_idx = np.flatnonzero(self.coarse.link == i)
