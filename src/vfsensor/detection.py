@@ -149,7 +149,7 @@ class ContactDetector:
     def _above(self, r: Array, scale: float) -> bool:
         if self.mode == "norm":
             return float(r @ r) > scale * scale * self._threshold2
-        return bool(np.any(np.abs(r) > scale * self.threshold))
+        return bool((np.abs(r) > scale * self.threshold).any())
 
     @property
     def pending(self) -> bool:

@@ -272,13 +272,9 @@ def stacked_jacobian_t(state: ModelState, contacts: Sequence[ContactPoint],
 
 
 def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool) -> Array:
-    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3): ``lever_jacobian``
-    as one product [I  -[l]x] J with the lever l (for one point, cheaper than broadcasting)."""
-    J = state.jacobian(link)
-    lx, ly, lz = (point - state.frame(link)[1]).tolist()
-    shift = np.array([[1.0, 0.0, 0.0, 0.0, lz, -ly], [0.0, 1.0, 0.0, -lz, 0.0, lx], [0.0, 0.0, 1.0, ly, -lx, 0.0]])
-    linear = shift @ J
-    return np.vstack([linear, J[3:]]).T if full_wrench else linear.T
+    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3)."""
+    J = state.point_jacobian(link, point)
+    return J.T if full_wrench else J[:3].T
 
 
 def _check_contacts(state: ModelState, contacts: Sequence[ContactPoint]) -> list[ContactPoint]:

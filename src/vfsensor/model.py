@@ -143,6 +143,7 @@ class RobotModel:
         self.data = self.pin.createData()
         self._kinematics_of: ModelState | None = None  # whose frames self.data holds now
         self._zeros = np.zeros(self.n)  # a zero joint vector, for rnea at rest
+        self._placement = pin.SE3.Identity()  # a point's placement on its link, set per Jacobian (as data is shared)
 
     @staticmethod
     def _locks(full: pin.Model, root: ET.Element, lock: dict[str, float], path: Path) -> dict[str, float]:
@@ -389,9 +390,19 @@ class ModelState:
 
         Returns J_L,c (3, n) for ``part="linear"``, or J_c (6, n) (linear rows, then angular).
         """
-        i = self.robot.link_index(link)
-        linear = self.point_jacobians(i, vector(point, 3, "contact point")[None, :])[0]
-        return linear if part == "linear" else np.vstack([linear, self.jacobian(i)[3:]])
+        J = self.point_jacobian(self.robot.link_index(link), vector(point, 3, "contact point"))
+        return J[:3] if part == "linear" else J
+
+    def point_jacobian(self, link: int, point: Array) -> Array:
+        """(6, n) Jacobian of a base-frame point (3,) [m] fixed to link ``link`` (a valid index):
+        its velocity (eq. (3)), then the link's angular velocity, base axes (Pinocchio's frame
+        Jacobian at the point's placement on the link)."""
+        R, o = self.frame(link)
+        self._kinematics()
+        robot = self.robot
+        robot._placement.translation = R.T @ (point - o)
+        return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
+                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
     def point_jacobians(self, link: int, points: Array) -> Array:
         """J_L,c of eq. (3) for many base-frame points (m, 3) [m] on one link: (m, 3, n)."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,7 +123,7 @@ _CLOSEST = {"capsule": _closest_capsule, "cylinder": _closest_cylinder, "box": _
 Vec = tuple[float, float, float]
 
 
-def _capsule1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+def _capsule1(p: Sequence[float], size: Vec) -> tuple[Vec, float, Vec]:
     """``_closest_capsule`` of one point p = (x, y, z) [m]: closest point, signed distance, normal."""
     (x, y, z), r, h = p, size[0], size[1]
     t = min(max(z, -h), h)
@@ -132,7 +133,7 @@ def _capsule1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
     return (n[0] * r, n[1] * r, n[2] * r + t), norm - r, n
 
 
-def _cylinder1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+def _cylinder1(p: Sequence[float], size: Vec) -> tuple[Vec, float, Vec]:
     """``_closest_cylinder`` of one point p = (x, y, z) [m]."""
     (x, y, z), r, h = p, size[0], size[1]
     rho = math.hypot(x, y)
@@ -151,7 +152,7 @@ def _cylinder1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
     return c, d, (ux, uy, 0.0) if dr > 0 else (0.0, 0.0, sz)
 
 
-def _box1(p: list[float], size: Vec) -> tuple[Vec, float, Vec]:
+def _box1(p: Sequence[float], size: Vec) -> tuple[Vec, float, Vec]:
     """``_closest_box`` of one point p = (x, y, z) [m]."""
     q = [abs(v) - e for v, e in zip(p, size)]
     axis = q.index(max(q))
@@ -178,11 +179,22 @@ def _rotate(R: list[list[float]], v: Any) -> Vec:
     return a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z
 
 
+def _rotate_t(R: list[list[float]], v: Any) -> Vec:
+    """R^T v for a 3x3 R and a 3-vector v as lists (plain floats)."""
+    (a, b, c), (d, e, f), (g, h, i) = R
+    x, y, z = v
+    return a * x + d * y + g * z, b * x + e * y + h * z, c * x + f * y + i * z
+
+
 def _add(u: Any, v: Any) -> Vec:
     return u[0] + v[0], u[1] + v[1], u[2] + v[2]
 
 
-def _box_bound(p: list[float], half: list[float]) -> float:
+def _sub(u: Any, v: Any) -> Vec:
+    return u[0] - v[0], u[1] - v[1], u[2] - v[2]
+
+
+def _box_bound(p: Sequence[float], half: list[float]) -> float:
     """Signed distance [m] of a point p to the box of half sides ``half`` about the origin
     (plain floats): a lower bound of the distance to anything inside the box."""
     q = [abs(v) - e for v, e in zip(p, half)]
@@ -323,6 +335,7 @@ class _LinkMesh:
         self._origin, self._at = coal.Transform3s(), coal.Transform3s()
         self.lo, self.hi = vertices.min(axis=0), vertices.max(axis=0)  # its box in the link frame
         self.centre = (self.lo + self.hi) / 2
+        self.centre_list = self.centre.tolist()
         self.half = ((self.hi - self.lo) / 2).tolist()
         self.radius = float(np.max(np.linalg.norm(vertices - self.centre, axis=1)))
 
@@ -588,14 +601,15 @@ class RobotSurface:
         """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
         nearest first by bounding sphere (and a mesh's box), until the next one's bound exceeds
         the best distance."""
-        # the points in every link frame, then offset from every primitive's origin in its link's
-        in_link = ((pts[:, None, :] - positions)[:, :, None, :] @ rotations)[:, :, 0]  # (N, L, 3)
-        diff = in_link[:, self._one_link] - self._one_t  # (N, P, 3)
+        # the bounding spheres' centres in the base frame (a distance to a centre needs no
+        # rotation); only the primitives examined get the point in their own frames
+        links = self._one_link
+        centres = (rotations[links] @ self._one_t[:, :, None])[:, :, 0] + positions[links]  # (P, 3)
+        diff = pts[:, None, :] - centres  # (N, P, 3)
         lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
-        local = (diff[:, :, None, :] @ self._one_R)[:, :, 0]  # in each primitive's frame
-        local_list = local.tolist()
+        Rl, pl = rotations.tolist(), positions.tolist()
         found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
-        for i, low in enumerate(lower.tolist()):
+        for x, low in zip(pts.tolist(), lower.tolist()):
             best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
             heap = [(b, j, False) for j, b in enumerate(low)]  # (lower bound, primitive, bound refined)
             heapq.heapify(heap)
@@ -604,26 +618,27 @@ class RobotSurface:
                 if bound >= best[2]:
                     break
                 kind, shape = self._one[j]
+                link = self._one_link_list[j]
+                in_link = _rotate_t(Rl[link], _sub(x, pl[link]))
                 hit: tuple[Any, float, Any]
                 if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
                     if not refined:  # its box about its centre, tighter on long links: solved in its turn
-                        box = _box_bound(local_list[i][j], shape.half)
+                        box = _box_bound(_sub(in_link, shape.centre_list), shape.half)
                         if box > bound:
                             heapq.heappush(heap, (box, j, True))
                             continue
-                    c, d, n = shape.exact1(local[i, j] + shape.centre)
+                    c, d, n = shape.exact1(np.array(in_link))
                     hit = ((c - shape.centre).tolist(), d, n.tolist())
                 else:
-                    hit = _CLOSEST1[kind](local_list[i][j], shape)
+                    hit = _CLOSEST1[kind](_rotate_t(self._one_R_list[j], _sub(in_link, self._one_t_list[j])), shape)
                 if hit[1] < best[2]:
                     best = (j, hit[0], hit[1], hit[2])
             found.append(best)
         # the winners back to the base frame in plain floats (cheaper than NumPy for a few points)
-        Rl, pl = rotations.tolist(), positions.tolist()
         point, normal = [], []
         for j, c, _, n in found:
-            link, R, t = self._one_link_list[j], Rl[self._one_link_list[j]], self._one_t_list[j]
-            Rp = self._one_R_list[j]
+            link, t = self._one_link_list[j], self._one_t_list[j]
+            R, Rp = Rl[link], self._one_R_list[j]
             point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), pl[link]))
             normal.append(_rotate(R, _rotate(Rp, n)))
         return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
