@@ -80,6 +80,20 @@ def test_joint_transforms_compose_to_pinocchio(robot: RobotModel) -> None:
             np.testing.assert_allclose(frames[robot.link_names[i]][:3, 3], p[i], atol=1e-12)
 
 
+def test_joint_transforms_ignore_the_joints_a_transmission_names(lwr4: RobotModel) -> None:
+    """A <transmission> names the joints it drives (UR, xArm, Kinova descriptions): only the
+    robot's own <joint> elements make the chain."""
+    text = lwr4.urdf_path.read_text()
+    plain = JointChain.from_urdf(text, lwr4.joint_names)
+    blocks = "".join(f'<transmission name="t{k}"><type>SimpleTransmission</type><joint name="{name}">'
+                     "<hardwareInterface>EffortJointInterface</hardwareInterface></joint></transmission>"
+                     for k, name in enumerate(lwr4.joint_names))
+    with_transmissions = JointChain.from_urdf(text.replace("</robot>", blocks + "</robot>"), lwr4.joint_names)
+    assert with_transmissions.parents == plain.parents and with_transmissions.children == plain.children
+    np.testing.assert_array_equal(with_transmissions.origins, plain.origins)
+    np.testing.assert_array_equal(with_transmissions.axes, plain.axes)
+
+
 @pytest.mark.slow
 def test_node_stream_equals_the_result_bag(tmp_path: Path, lwr4: RobotModel) -> None:
     """The messages the node would publish for a recording are, byte for byte, those the

@@ -153,7 +153,7 @@ class RobotModel:
         if unknown:
             raise InputError(f"cannot lock {', '.join(unknown)}: the movable joints of {path.name} are "
                              f"{', '.join(movable) or 'none'}")
-        mimic = {str(j.get("name")) for j in root.iter("joint") if j.find("mimic") is not None}
+        mimic = {str(j.get("name")) for j in root.findall("joint") if j.find("mimic") is not None}
 
         def arm_joint(j: int) -> bool:
             return (full.joints[j].shortname() in _REVOLUTE and full.joints[j].nq == 1

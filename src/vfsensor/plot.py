@@ -263,7 +263,7 @@ def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[
         raise LogFormatError(f"{path}: no {ROBOT_DESCRIPTION} and {TF} up to t = {t} s: not a result bag")
     urdf = last[ROBOT_DESCRIPTION].data
     edges: dict[str, tuple[str, Array]] = {}
-    for joint in ET.fromstring(urdf).iter("joint"):  # fixed joints: the URDF's own transforms
+    for joint in ET.fromstring(urdf).findall("joint"):  # fixed joints: the URDF's own transforms
         if joint.get("type") == "fixed":
             o = joint.find("origin")
             T = np.eye(4)

@@ -240,7 +240,7 @@ class JointChain:
             root = ET.fromstring(urdf_text)
         except ET.ParseError as exc:
             raise ModelError(f"cannot parse the URDF text: {exc}") from exc
-        joints = {j.get("name"): j for j in root.iter("joint")}
+        joints = {j.get("name"): j for j in root.findall("joint")}  # (a <transmission> names joints too)
         parents, children, origins, axes = [], [], [], []
         for name in joint_names:
             j = joints.get(name)
