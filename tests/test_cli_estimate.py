@@ -169,6 +169,8 @@ def test_localize_residual_writes_points_and_spreads(log: Path, tmp_path: Path) 
     header, cols = read_rows(out)
     for name in ("c1_link", "c1_x", "c1_y", "c1_z", "c1_spread", "c1_source", "f1_x", "f1_y", "f1_z"):
         assert name in header
+    # a second slot: the residual's localizer reports two points when one cannot explain r
+    assert all(f"c2_{a}" in header for a in ("link", "x", "y", "z", "spread")) and "f2_x" in header
     t = numbers(cols["t"])
     late = np.flatnonzero(t > 0.7)
     point = np.column_stack([numbers(cols[f"c1_{a}"]) for a in "xyz"])[late]

@@ -101,7 +101,9 @@ def run(args: argparse.Namespace) -> None:
                          locate=seeing or args.localize == "residual")
     for link, point in contacts:
         sensor.attach(link, point)
-    slots = len(contacts) or (2 if seeing else 1 if args.localize == "residual" else 0)
+    # a slot per contact the sensor can report: the camera's two hands, the residual's one or two points
+    located = sensor.fallback.max_contacts if sensor.fallback is not None and args.localize == "residual" else 0
+    slots = len(contacts) or (2 if seeing else located)
     try:
         summary = run_to_table(args, sensor, slots=slots, full_wrench=args.full_wrench, with_std=std is not None,
                                located=not contacts, cross_checked=seeing, frames=frames)
