@@ -29,7 +29,8 @@ for _ in range(1000):  # 1 s at 1 kHz
     estimate = sensor.update(world.t, q, tau_measured, dq)
     world.step(tau)
 
-print(f"t = {estimate.t:.3f} s, contact: {estimate.contact}, isolated link: {estimate.detection.link}")
+# the detector isolates the most distal joint the residual loads: the contact is on that link or beyond it
+print(f"t = {estimate.t:.3f} s, contact: {estimate.contact}, on link {estimate.detection.link} or beyond")
 for c in estimate.contacts:
     print(f"link {c.link} at {np.round(c.point, 3)} m (spread {c.spread * 1e3:.0f} mm): force {np.round(c.force, 1)} N "
           f"(+- {np.round(c.force_std, 2)} N, {c.observed_dims} directions observed, from the {c.source})")

@@ -15,11 +15,11 @@ from vfsensor.sim.world import World
 robot = RobotModel(bundled_urdf("planar3r"))
 print(f"{robot.name}: {robot.n} joints {robot.joint_names}, links {robot.link_names[1:]}")
 q0 = np.array([0.0, 0.0, np.pi / 4])
-world = World(robot, [PointForce(2, [1.5, 0.0, 0.0], [0.0, -1.0, 0.0], start=0.1)])
+world = World(robot, [PointForce(2, [1.5, 0.05, 0.0], [0.0, -1.0, 0.0], start=0.1)])  # on the surface, into it
 world.reset(q0)
 hold_q0 = JointTracker(hold(q0))
 sensor = VirtualForceSensor(robot, gain=100.0)
-sensor.attach(2, [1.5, 0.0, 0.0])
+sensor.attach(2, [1.5, 0.05, 0.0])
 for _ in range(500):
     tau = hold_q0(world)
     world.tau = tau

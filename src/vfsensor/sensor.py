@@ -560,7 +560,7 @@ class VirtualForceSensor:
             gap = float(RobotSurface(self.robot, links=[link]).query(
                 at.q, point[None], (at.rotations, at.positions)).distance[0])
             if abs(gap) > FAR_FROM_SURFACE:
-                warnings.warn(f"contact point {np.round(point, 4).tolist()} m is {gap * 100:.1f} cm "
+                warnings.warn(f"contact point {np.round(point, 4).tolist()} m is {abs(gap) * 100:.1f} cm "
                               f"{'outside' if gap > 0 else 'inside'} the surface of link {link} "
                               f"({self.robot.link_names[link]}): check the link and the coordinates (base frame, "
                               "at the first sample)", VfsensorWarning, stacklevel=2)
