@@ -297,9 +297,9 @@ def test_a_bad_block_is_refused_whole() -> None:
 
 def test_an_unpinned_point_widens_the_force_std_and_can_drop_observed_directions() -> None:
     """r = J^T F at a point of link 4 (closed form). Reported at that point with a growing
-    spread, the force stays right (a pure force does not care where along its line it acts)
-    but its std grows with the spread; a direction whose std passes half the force scale no
-    longer counts as observed."""
+    spread, the force stays right in the directions still observed, but its std grows with the
+    spread; a direction whose std passes half the force scale no longer counts as observed,
+    and the reported force has no part along it (its projector is that of the rest)."""
     from vfsensor.detection import Detection
     from vfsensor.sensor import _Point
 
@@ -317,6 +317,35 @@ def test_an_unpinned_point_widens_the_force_std_and_can_drop_observed_directions
             c = sensor._estimate(state, r, touch, [_Point(4, state.to_local(4, points[0]), "residual", spread)])[0][0]
             stds.append(np.linalg.norm(c.force_std))
             dims.append(c.observed_dims)
-            assert np.linalg.norm(c.force - force) < 0.05 * np.linalg.norm(force)
+            P = c.projector
+            assert np.linalg.matrix_rank(P, tol=1e-9) == c.observed_dims
+            np.testing.assert_allclose(P @ c.force, c.force, atol=1e-9)  # nothing outside the observed directions
+            assert np.linalg.norm(P @ (c.force - force)) < 0.05 * np.linalg.norm(force)
         assert stds[0] < stds[1] < stds[2] and stds[2] > 10 * stds[0]
         assert dims[0] == 3 and dims[2] <= dims_far
+
+
+def test_no_phantom_force_where_the_residual_cannot_place_the_push() -> None:
+    """The moving LWR pushed with 20 N on link 4 (MuJoCo), located from the residual alone:
+    the push's direction leaves the friction cone of its surface, so no point fits it well and
+    the point found is uncertain by centimetres. At a wrong point near a singular Jacobian the
+    least-squares force is kilonewtons (1.2 kN at t = 2.4 s, 61 times the push, when it was
+    reported whole); the directions that the point's uncertainty leaves unknown are not
+    reported, so no contact reports ten times the true force, and every force lies within its
+    own projector's range (the directions counted as observed)."""
+    from vfsensor.sim.scenarios import scenario
+
+    rec = scenario("push-link4").run(3.0, None, False)
+    t, q, dq, tau = rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau")
+    true = np.linalg.norm(np.column_stack([rec.array(f"f1_{a}") for a in "xyz"]), axis=1)
+    sensor = VirtualForceSensor("lwr4", gain=50.0)
+    largest, located = 0.0, 0
+    for k in range(len(t)):
+        estimate = sensor.update(t[k], q[k], tau[k], dq[k])
+        for c in estimate.contacts:
+            assert c.source == "residual"
+            np.testing.assert_allclose(c.projector @ c.force, c.force, atol=1e-6)
+            largest = max(largest, float(np.linalg.norm(c.force)))
+            located += 1
+    assert located > 1000 and np.max(true) == pytest.approx(20.0, rel=0.01)
+    assert largest < 10 * np.max(true)

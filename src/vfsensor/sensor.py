@@ -591,18 +591,20 @@ class VirtualForceSensor:
                 P, dims = forces.observable, forces.rank
             elif full_rank:
                 P, dims = forces.observable[:3, :3], 3
-            else:
-                P = forces.observable[block * k: block * k + 3, block * k: block * k + 3]
-                dims = int(np.count_nonzero(_eigenvalues(P) > self.observable_level))
+            else:  # the contact's block of the stacked projector is no projector: its directions observed enough
+                b = block * k
+                P = _projector(forces.observable[b: b + 3, b: b + 3], self.observable_level)
+                dims = int(round(np.trace(P)))
+            force = forces.forces[k] if P is forces.observable or full_rank else P @ forces.forces[k]
             if point_cov is not None and p.spread > 0:
                 b = block * k
                 total = forces.covariance[b: b + 3, b: b + 3] + point_cov[k]
-                dims = min(dims, int(np.count_nonzero(_eigenvalues(total) < (0.5 * self.force_scale) ** 2)))
+                P, dims, force = _well_determined(P, total, force, (0.5 * self.force_scale) ** 2)
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
             if self._cross and p.source in ("camera", "hands"):
                 apart = min(max(float(np.linalg.norm(w - c)) - spread, 0.0) for c, spread in self._cross)
-            contacts.append(EstimatedContact(p.link, w, forces.forces[k], std[k], kind, dims, p.source, P,
+            contacts.append(EstimatedContact(p.link, w, force, std[k], kind, dims, p.source, P,
                                              moment, p.spread, apart))
         return contacts
 
@@ -691,13 +693,43 @@ def _to_local(state: ModelState, link: int, point: Array) -> Array:
     return R.T @ (point - o)
 
 
-def _eigenvalues(S: Array) -> Array:
-    """The eigenvalues of a small symmetric matrix (LAPACK directly: numpy's wrapper costs
-    three times the decomposition)."""
+def _projector(S: Array, level: float) -> Array:
+    """The orthogonal projector (3, 3) onto the eigenvectors of a symmetric S (3, 3) whose
+    eigenvalues exceed ``level`` (the directions a block of the stacked projector observes)."""
+    values, vectors = _eigh(S)
+    observed = vectors[:, values > level]
+    return observed @ observed.T
+
+
+def _well_determined(P: Array, total: Array, force: Array, limit: float) -> tuple[Array, int, Array]:
+    """Of a contact's observed force directions (the range of its projector P (3, 3)), those
+    whose total variance (``total`` (3, 3) [N^2]: the noise's and the point's uncertainty's) is
+    under ``limit`` [N^2]: their projector, their number and the force (3,) [N] in them. A point
+    that may lie anywhere within a wide spread moves the force along some directions by more
+    than forces are large: the force there is not known, and reporting it would pass a phantom
+    force on (to an admittance controller, say)."""
+    values, vectors = _eigh(P)
+    observed = vectors[:, values > 0.5]
+    if not observed.shape[1]:
+        return P, 0, force
+    variances, axes = _eigh(observed.T @ total @ observed)
+    keep = variances < limit
+    if keep.all():
+        return P, int(observed.shape[1]), force
+    known = observed @ axes[:, keep]
+    P = known @ known.T
+    return P, int(np.count_nonzero(keep)), P @ force
+
+
+def _eigh(S: Array) -> tuple[Array, Array]:
+    """Eigenvalues (ascending) and eigenvectors of a small symmetric matrix (LAPACK directly:
+    numpy's wrapper costs three times the decomposition)."""
     from scipy.linalg.lapack import dsyevd
 
-    values, _, info = dsyevd(S, compute_v=0)
-    return values if info == 0 else np.asarray(np.linalg.eigvalsh(S), dtype=float)
+    values, vectors, info = dsyevd(S, compute_v=1)
+    if info != 0:
+        values, vectors = np.linalg.eigh(S)
+    return values, vectors
 
 
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
