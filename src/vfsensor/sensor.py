@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from vfsensor._checks import scalar, vector
 from vfsensor.detection import NO_CONTACT, ContactDetector, Detection
 from vfsensor.errors import InputError, VfsensorWarning
-from vfsensor.estimation import ForceEstimate, ForceEstimator
+from vfsensor.estimation import ForceEstimate, ForceEstimator, _identity
 from vfsensor.model import ModelState, RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 
@@ -593,9 +593,11 @@ class VirtualForceSensor:
                 P, dims = forces.observable[:3, :3], 3
             else:  # the contact's block of the stacked projector is no projector: its directions observed enough
                 b = block * k
-                P = _projector(forces.observable[b: b + 3, b: b + 3], self.observable_level)
-                dims = int(round(np.trace(P)))
-            force = forces.forces[k] if P is forces.observable or full_rank else P @ forces.forces[k]
+                values, vectors = _eigh(forces.observable[b: b + 3, b: b + 3])
+                observed = vectors[:, values > self.observable_level]
+                dims = observed.shape[1]
+                P = _identity(3) if dims == 3 else observed @ observed.T
+            force = forces.forces[k] if dims == 3 or P is forces.observable else P @ forces.forces[k]
             if point_cov is not None and p.spread > 0:
                 b = block * k
                 total = forces.covariance[b: b + 3, b: b + 3] + point_cov[k]
@@ -691,14 +693,6 @@ def _to_local(state: ModelState, link: int, point: Array) -> Array:
     """A checked base-frame point [m] in the frame of link ``link`` (a valid index)."""
     R, o = state.frame(link)
     return R.T @ (point - o)
-
-
-def _projector(S: Array, level: float) -> Array:
-    """The orthogonal projector (3, 3) onto the eigenvectors of a symmetric S (3, 3) whose
-    eigenvalues exceed ``level`` (the directions a block of the stacked projector observes)."""
-    values, vectors = _eigh(S)
-    observed = vectors[:, values > level]
-    return observed @ observed.T
 
 
 def _well_determined(P: Array, total: Array, force: Array, limit: float) -> tuple[Array, int, Array]:
