@@ -360,5 +360,5 @@ def plot_scene(path: str | Path, times: list[float], force_scale: float = 0.01) 
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                zlim=(bottom, bottom + 2 * half), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         ax.view_init(elev=20, azim=-60)
-        ax.set_title(f"t = {t:.2f} s: " + (f"{len(arrows)} contact(s)" if arrows else "no contact"))
+        ax.set_title(f"t = {t:.2f} s: " + (f"{len(arrows)} contact(s)" if arrows else "no contact located"))
     return fig
