@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import mujoco
 import numpy as np
 import pytest
@@ -90,3 +94,13 @@ def test_bad_world_input() -> None:
         HangingMass(3, [0, 0, 0], -1.0)
     with pytest.raises(InputError, match="tau"):
         World("lwr4").step(np.zeros(3))
+
+
+def test_headless_rendering_is_chosen_whatever_module_loads_mujoco_first() -> None:
+    """MuJoCo picks its OpenGL backend when first imported: with MUJOCO_GL unset, importing
+    any part of vfsensor that loads it (here the simulated agents, before the world) leaves
+    it on EGL, which needs no display."""
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = "import vfsensor.sim.agents, mujoco; print(mujoco.GLContext.__module__)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "mujoco.egl"

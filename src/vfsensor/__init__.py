@@ -14,7 +14,12 @@ stays fast.
 from __future__ import annotations
 
 import importlib
+import os
 from typing import TYPE_CHECKING, Any
+
+# MuJoCo picks its OpenGL backend when first imported, by any module: headless CPU rendering
+# (Mesa's EGL) unless the user chose another
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 if TYPE_CHECKING:
     from vfsensor.control import AdmittanceController

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from typing import Any
@@ -75,6 +76,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"vfsensor {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        mujoco = sys.modules.get("mujoco")  # rendering without an OpenGL backend, say
+        if mujoco is None or not isinstance(exc, mujoco.FatalError):
+            raise
+        return _fail(args.command, f"MuJoCo: {exc} (headless rendering needs Mesa's EGL: 'make system' installs "
+                                   f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)")
     return 0
 
 

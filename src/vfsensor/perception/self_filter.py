@@ -19,11 +19,8 @@ silhouette are the robot too. Only the image region of the rendered robot is pro
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering
 
 import mujoco
 import numpy as np

@@ -9,10 +9,7 @@ follow from the camera's fovy with square pixels and a centred principal point.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering, before mujoco loads
 
 import mujoco
 import numpy as np

@@ -27,12 +27,9 @@ the hand (palm centre) position [m], what a hand tracker reports.
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering, before mujoco loads
 
 import mujoco
 import numpy as np

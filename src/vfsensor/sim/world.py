@@ -12,12 +12,9 @@ ground truth at every sample. PointForce and HangingMass live here; hands in
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless CPU rendering (Mesa llvmpipe)
 
 import mujoco
 import numpy as np
