@@ -96,7 +96,7 @@ class ContactLocalizer:
             return []
         res = self.surface.query(None, hands, placements)
         distance, link = res.distance.tolist(), res.link.tolist()
-        return [LocatedContact(link[i], res.point[i].copy(), distance[i], hands[i].copy())
+        return [LocatedContact(link[i], res.point[i], distance[i], hands[i].copy())  # (the query's own rows)
                 for i in range(len(hands)) if distance[i] <= self.max_distance and link[i] >= 1]
 
 

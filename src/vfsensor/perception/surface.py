@@ -347,8 +347,8 @@ class _LinkMesh:
             c[k], d[k], n[k] = self.exact1(x)
         return c, d, n
 
-    def exact1(self, x: Array) -> tuple[Array, float, Array]:
-        """``exact`` of one link-frame point x (3,) [m]."""
+    def exact1(self, x: Array) -> tuple[Vec, float, Vec]:
+        """``exact`` of one link-frame point x (3,) [m], in plain floats."""
         res = self._result
         res.clear()
         self._at.setTranslation(x)
@@ -367,11 +367,13 @@ class _LinkMesh:
         on_edge = (1.0 - v - w < 1e-6, v < 1e-6, w < 1e-6)  # next to vertex 0, 1, 2's opposite edge
         region = 0 if not any(on_edge) else (1 + on_edge.index(True) if sum(on_edge) == 1
                                              else 4 + on_edge.index(False))
-        pseudo = self._pseudo[res.b1, region]
-        diff = x - c
-        if diff @ pseudo < 0:
+        px, py, pz = self._pseudo[res.b1, region].tolist()
+        x0, x1, x2 = x.tolist()
+        e0, e1, e2 = x0 - cx, x1 - cy, x2 - cz
+        if e0 * px + e1 * py + e2 * pz < 0:
             d = -d
-        return c, d, diff / d if abs(d) > 1e-9 else pseudo
+        n = (e0 / d, e1 / d, e2 / d) if abs(d) > 1e-9 else (px, py, pz)
+        return (cx, cy, cz), d, n
 
 
 class _MeshSet:
@@ -628,7 +630,7 @@ class RobotSurface:
                             heapq.heappush(heap, (box, j, True))
                             continue
                     c, d, n = shape.exact1(np.array(in_link))
-                    hit = ((c - shape.centre).tolist(), d, n.tolist())
+                    hit = (_sub(c, shape.centre_list), d, n)
                 else:
                     hit = _CLOSEST1[kind](_rotate_t(self._one_R_list[j], _sub(in_link, self._one_t_list[j])), shape)
                 if hit[1] < best[2]:
