@@ -404,10 +404,6 @@ class ModelState:
         return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
-    def point_jacobians(self, link: int, points: Array) -> Array:
-        """J_L,c of eq. (3) for many base-frame points (m, 3) [m] on one link: (m, 3, n)."""
-        return lever_jacobian(self.jacobian(link), points - self.frame(link)[1])
-
 
 def lever_jacobian(J: Array, lever: Array) -> Array:
     """Eq. (3): the linear Jacobian J_v - S(l) J_w (..., 3, n) of points at levers l (..., 3)
