@@ -573,7 +573,7 @@ class VirtualForceSensor:
         forces = self._estimator.estimate(state, residual, links, world)
         std, point_cov = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
-            point_cov = self._point_covariance(state, residual, points, world)
+            point_cov = self._point_covariance(state, residual, points, world, forces.forces)
             std = np.sqrt(std**2 + np.diagonal(point_cov, axis1=1, axis2=2))
         return self._contacts(detection, points, world, forces, std, point_cov), forces
 
@@ -611,10 +611,12 @@ class VirtualForceSensor:
         return contacts
 
     def _point_covariance(self, state: ModelState, residual: Array, points: list[_Point],
-                          world: list[Array]) -> Array:
+                          world: list[Array], at: Array) -> Array:
         """(k, 3, 3) force covariance [N^2] from the uncertainty of residual-located points: a
-        point anywhere within its spread s (variance s^2/5 per axis) moves the force by dF/dp,
-        taken by central differences of the estimate over +-s. All three axes when a contact
+        point anywhere within its spread s (variance s^2/5 per axis) moves the force by about
+        s dF/dp, taken per axis as the larger of the changes from the point's force ``at``
+        (k, 3) [N] to the estimates at +-s (a central difference would cancel where the force
+        peaks at the point, near a singular Jacobian, and call a phantom force certain). All three axes when a contact
         starts or its links change, then one axis every POINT_STRIDE ticks in turn (the
         geometry changes slowly; two estimates in a tick instead of six keep the tick's time
         even), the others scaled with the spread meanwhile (the change is about s dF/dp)."""
@@ -643,8 +645,8 @@ class VirtualForceSensor:
                 for sign in (1.0, -1.0):
                     moved = list(world)
                     moved[k] = world[k] + sign * spread * _AXES[a]
-                    ends.append(self._estimator.estimate(state, residual, links, moved).forces[k])
-                change[k, a] = (ends[0] - ends[1]) / 2
+                    ends.append(sign * (self._estimator.estimate(state, residual, links, moved).forces[k] - at[k]))
+                change[k, a] = max(ends, key=lambda d: float(d @ d))
         self._point_change, self._point_key = change, key
         self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
         return self._point_var
