@@ -345,3 +345,19 @@ def test_benchmark_quick_mode_runs() -> None:
     result = camera_free.main(["--quick"])
     static = result["table"]["static, noise-free"]["links"]
     assert all(row["error_mm"][0] < 5.0 for row in static.values())
+
+
+@pytest.mark.slow
+def test_an_unpinned_contact_is_reported_at_the_centre_of_what_fits() -> None:
+    """The moving LWR pushed on link 4 in MuJoCo (8 seeded pushes of the camera-free bench),
+    with realistic noise and a perturbed model: four informative joints leave a patch of the
+    surface that fits within the noise, and the model's errors move the best fit about
+    within it. The point reported is the patch's centre: median error under 2 cm (the best
+    fit's is 22 mm), the truth within the spread every time."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import camera_free
+
+    cache: dict = {}
+    cases = [camera_free.run_case("lwr4", 4, 400 + j, True, True, cache, 1.2) for j in range(8)]
+    assert all(c["detected"] and c["within_spread"] for c in cases)
+    assert np.median([c["error"] for c in cases]) < 0.02

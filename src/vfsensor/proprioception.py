@@ -47,12 +47,18 @@ point, and its basin is then narrower than the fine spacing, a millimetre of lev
 tens of chi-square units, so the samples around it score badly and the best of them was
 often elsewhere); all samples with their frames and features, and neighbour lists, are
 precomputed in link frames at construction (meshes are sampled at the same spacings as
-primitives). The ``spread`` is the distance
-from the reported point to the farthest evaluated point whose mean cost is within a
+primitives). The points that fit are every evaluated point whose mean cost is within a
 chi-square(2) 99 % margin of the best (scaled by the best's reduced misfit when that exceeds
-1: a moving arm's model and lag errors; a coarse point counts half the coarse spacing
-more, the patch it stands for): honest about a line of action that one tick cannot pin,
-small once the point is pinned.
+1: a moving arm's model and lag errors). The reported point is the evaluated point nearest
+the centre of those within ``CENTRE_RADIUS`` of the best, each weighted by the area it
+stands for and its likelihood exp(-(cost - best) / 2 s), s the best's reduced chi-square (the
+noise the fit shows, which the stated noise may overstate): where the point is pinned that is
+the best itself; where a patch of the surface fits, the noise and the model's errors move the
+best fit about within it, and its centre is nearer the truth on average (the estimate of
+least expected error; a farther patch that fits too is another explanation, which the
+spread reports). The ``spread`` is the distance from the reported point to the farthest
+point that fits (a coarse point counting half the coarse spacing more, the patch it stands
+for): honest about a line of action that one tick cannot pin, small once the point is pinned.
 
 Two contacts, when the best point's misfit is far beyond the noise (``PAIR_MISFIT``): with one point's
 force eliminated (r and J^T projected on the complement of its J^T, the Schur complement of
@@ -100,6 +106,7 @@ SEEDS = 3  # distinct coarse candidates refined at the fine spacing, besides the
 ENTRY = 0.3  # cosine of the angle between the force and a point's inward normal, at least, for a line's entry
 SEED_DISTANCE = 0.03  # [m] seeds of one link closer than this are one place
 NEIGHBOURHOOD = 1.2  # fine samples within this many coarse spacings of a coarse one are its neighbours
+CENTRE_RADIUS = 0.1  # [m] the points that fit within this of the best make the reported point's centre
 PAIR_GAIN = 0.25  # two points must explain r this much better than one (they have 5 more unknowns)
 # A second contact is searched only when one point's misfit exceeds this many times what noise
 # explains: on a moving arm, model and observer-lag errors leave one true contact a misfit of
@@ -149,7 +156,8 @@ class ResidualContact:
         force: (3,) the best force [N] inside the friction cone at ``point``, this tick.
         fit: RMS misfit |r - J^T F| [Nm] over the window (whitened misfit times the mean
             residual std), of all reported contacts together.
-        explained: whether the reported contacts explain the residual within the noise.
+        explained: whether the reported contacts, or points within their spread, explain the
+            residual within the noise.
     """
 
     link: int
@@ -866,13 +874,12 @@ class ResidualLocalizer:
                 best, best_cost = pt, cost
         yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
-        spread = self._spread(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
+        point, cost, spread = self._centre(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
         self._units += BOOKKEEPING
         dof = max(self.robot.n - 3, 1)
-        single = ([(best, spread)], best_cost, float(np.sqrt(best_cost)) * self.std_mean,
-                  bool(best_cost <= dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)))
-        outcome = single
         threshold = dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)
+        single = ([(point, spread)], cost, float(np.sqrt(cost)) * self.std_mean, bool(best_cost <= threshold))
+        outcome = single
         if self.max_contacts == 2 and best_cost > PAIR_MISFIT * threshold:
             if self._pair_state is None or self._count % PAIR_PERIOD == 0 or self.stride == 1:
                 yield
@@ -884,14 +891,14 @@ class ResidualLocalizer:
             self._pair_state = None
         self._result, self._cost, self._fit, self._explained = outcome
 
-    def _spread(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
-                fine_cost: Array, unknowns: int, seeds: list[int]) -> float:
-        """The distance from ``best`` to the farthest scored point that fits as well within the
-        noise (``_margin``). Around the seeds the fine samples decide; elsewhere a coarse point
-        stands for the patch around it: it counts half the spacing farther, and fits if it is
-        within the margin plus what the coarse spacing alone costs, measured at the seeds (a
-        seed's cost less the best fine sample's around it, the median of the seeds): where the
-        set that fits is thinner than the spacing, coarse points miss it."""
+    def _centre(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
+                fine_cost: Array, unknowns: int, seeds: list[int]) -> tuple[_Points, float, float]:
+        """The point to report, its mean cost and its spread [m] (see the module doc), from the
+        scored points that fit as well as ``best`` within the noise (``_margin``). Around the
+        seeds the fine samples decide; elsewhere a coarse point stands for the patch around it:
+        it fits if it is within the margin plus what the coarse spacing alone costs, measured
+        at the seeds (a seed's cost less the best fine sample's around it, the median of the
+        seeds): where the set that fits is thinner than the spacing, coarse points miss it."""
         margin = best_cost + self._margin(best_cost, unknowns)
         near_seeds = [s for s in seeds if len(self.neighbours[s])]
         excess = 0.0
@@ -902,11 +909,30 @@ class ResidualLocalizer:
             excess = max(float(np.median(coarse[near_seeds] - best_fine)), 0.0)
         fits = coarse <= margin + excess
         fits[np.concatenate([self._patches[s] for s in seeds])] = False  # the fine samples covered these
-        here = self._world(best, [0])[0]
-        far = np.linalg.norm(self._world(self.coarse, np.flatnonzero(fits)) - here, axis=1) + self.spacing / 2
-        f = fine_idx[fine_cost <= margin]
-        near = np.linalg.norm(self._world(self.fine, f) - here, axis=1)
-        return float(max(np.max(far, initial=0.0), np.max(near, initial=0.0)))
+        coarse_fit, fine_fit = np.flatnonzero(fits), fine_cost <= margin
+        fine_fit_idx = fine_idx[fine_fit]
+        # the best, then the coarse and the fine points that fit: where, how well, how much surface
+        world = np.vstack([self._world(best, [0]), self._world(self.coarse, coarse_fit),
+                           self._world(self.fine, fine_fit_idx)])
+        cost = np.concatenate([[best_cost], coarse[coarse_fit], fine_cost[fine_fit]])
+        area = np.full(len(cost), self.fine_spacing**2)
+        area[1: 1 + len(coarse_fit)] = self.spacing**2
+        near = np.flatnonzero(np.linalg.norm(world - world[0], axis=1) <= CENTRE_RADIUS)
+        # likelihood x area, at the noise the best's misfit shows (the stated noise can overstate it:
+        # noise-free data pins the best itself)
+        shown = max(best_cost / max(self.robot.n - unknowns, 1), 1e-12)
+        weight = area[near] * np.exp((best_cost - cost[near]) / (2.0 * shown))
+        centre = weight @ world[near] / weight.sum()
+        k = int(near[np.argmin(np.linalg.norm(world[near] - centre, axis=1))])
+        if k == 0:
+            point = best
+        elif k <= len(coarse_fit):
+            point = self.coarse.take([coarse_fit[k - 1]])
+        else:
+            point = self.fine.take([fine_fit_idx[k - 1 - len(coarse_fit)]])
+        reach = np.linalg.norm(world - world[k], axis=1)
+        reach[1: 1 + len(coarse_fit)] += self.spacing / 2
+        return point, float(cost[k]), float(reach.max())
 
     def _margin(self, best_cost: float, unknowns: int) -> float:
         """How much worse than the best a point may fit and still count as fitting: the
