@@ -681,7 +681,8 @@ class ResidualLocalizer:
 
     @property
     def explained(self) -> bool:
-        """Whether the located points explain the residual within the noise."""
+        """Whether the located points, or points within their spread, explain the residual
+        within the noise."""
         return bool(self._result) and self._explained
 
     def _advance(self, state: ModelState, residual: Any, link: int, t: float | None, answer: bool) -> Array:
@@ -843,8 +844,9 @@ class ResidualLocalizer:
         return (tick.R[link] @ pts.local[idx][:, :, None])[:, :, 0] + tick.o[link]
 
     def _search(self) -> Iterator[None]:
-        """Seeds, fine samples around them, the continuous refinement, the spread; a pair
-        when one point does not explain r. The result changes at the end only."""
+        """Seeds, fine samples around them, the continuous refinement, the point to report and
+        its spread (``_centre``); a pair when one point does not explain r. The result changes
+        at the end only."""
         coarse = self._coarse_cost[: min(self._count, self.window)].mean(axis=0)
         seeds = self._seeds(coarse)
         if not seeds:
@@ -917,9 +919,11 @@ class ResidualLocalizer:
         cost = np.concatenate([[best_cost], coarse[coarse_fit], fine_cost[fine_fit]])
         area = np.full(len(cost), self.fine_spacing**2)
         area[1: 1 + len(coarse_fit)] = self.spacing**2
-        near = np.flatnonzero(np.linalg.norm(world - world[0], axis=1) <= CENTRE_RADIUS)
+        away = np.linalg.norm(world - world[0], axis=1)
+        area[1:][away[1:] == 0.0] = 0.0  # the best itself among the samples (an unrefined start): once
+        near = np.flatnonzero(away <= CENTRE_RADIUS)
         # likelihood x area, at the noise the best's misfit shows (the stated noise can overstate it:
-        # noise-free data pins the best itself)
+        # a best that fits to rounding, as noise-free data can, is reported itself)
         shown = max(best_cost / max(self.robot.n - unknowns, 1), 1e-12)
         weight = area[near] * np.exp((best_cost - cost[near]) / (2.0 * shown))
         centre = weight @ world[near] / weight.sum()
