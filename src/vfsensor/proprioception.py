@@ -910,7 +910,8 @@ class ResidualLocalizer:
             best_fine = np.minimum.reduceat(fine_cost[np.searchsorted(fine_idx, np.concatenate(around))], starts)
             excess = max(float(np.median(coarse[near_seeds] - best_fine)), 0.0)
         fits = coarse <= margin + excess
-        fits[np.concatenate([self._patches[s] for s in seeds])] = False  # the fine samples covered these
+        for s in near_seeds:  # the fine samples covered these
+            fits[self._patches[s]] = False
         coarse_fit, fine_fit = np.flatnonzero(fits), fine_cost <= margin
         fine_fit_idx = fine_idx[fine_fit]
         # the best, then the coarse and the fine points that fit: where, how well, how much surface
