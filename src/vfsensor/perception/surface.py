@@ -603,15 +603,13 @@ class RobotSurface:
         """``query`` of a few points (N, 3) [m], exact: per point, the primitives and meshes
         nearest first by bounding sphere (and a mesh's box), until the next one's bound exceeds
         the best distance."""
-        # the bounding spheres' centres in the base frame (a distance to a centre needs no
-        # rotation); only the primitives examined get the point in their own frames
-        links = self._one_link
-        centres = (rotations[links] @ self._one_t[:, :, None])[:, :, 0] + positions[links]  # (P, 3)
-        diff = pts[:, None, :] - centres  # (N, P, 3)
+        # every point in every link's frame, R^T (x - o), once: the bounding spheres' centres
+        # are in their links' frames, and so are the primitives examined
+        local = np.einsum("lji,nlj->nli", rotations, pts[:, None, :] - positions)  # (N, n + 1, 3)
+        diff = local[:, self._one_link] - self._one_t  # (N, P, 3)
         lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
-        Rl, pl = rotations.tolist(), positions.tolist()
         found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
-        for x, low in zip(pts.tolist(), lower.tolist()):
+        for in_links, low in zip(local.tolist(), lower.tolist()):
             best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
             heap = [(b, j, False) for j, b in enumerate(low)]  # (lower bound, primitive, bound refined)
             heapq.heapify(heap)
@@ -620,8 +618,7 @@ class RobotSurface:
                 if bound >= best[2]:
                     break
                 kind, shape = self._one[j]
-                link = self._one_link_list[j]
-                in_link = _rotate_t(Rl[link], _sub(x, pl[link]))
+                in_link = in_links[self._one_link_list[j]]
                 hit: tuple[Any, float, Any]
                 if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
                     if not refined:  # its box about its centre, tighter on long links: solved in its turn
@@ -640,8 +637,8 @@ class RobotSurface:
         point, normal = [], []
         for j, c, _, n in found:
             link, t = self._one_link_list[j], self._one_t_list[j]
-            R, Rp = Rl[link], self._one_R_list[j]
-            point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), pl[link]))
+            R, Rp = rotations[link].tolist(), self._one_R_list[j]
+            point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), positions[link].tolist()))
             normal.append(_rotate(R, _rotate(Rp, n)))
         return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
                             self._one_link[[f[0] for f in found]], np.array(normal))
