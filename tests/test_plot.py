@@ -13,7 +13,7 @@ from vfsensor.cli import main
 from vfsensor.io.bag import BagWriter
 from vfsensor.io.log import write_table
 from vfsensor.model import RobotModel
-from vfsensor.plot import plot_result, read_result, read_scene
+from vfsensor.plot import plot_result, plot_scene, read_result, read_scene
 from vfsensor.sensor import VirtualForceSensor
 from vfsensor.sim.scenarios import scenario
 
@@ -84,8 +84,8 @@ def test_bag_result_read_and_plotted(tmp_path: Path, lwr4: RobotModel) -> None:
     # The 3D view, from the bag alone: link frames where Pinocchio puts them, arrows at the contacts.
     i = int(np.searchsorted(rec.t, 1.2))
     est = estimates[i]
-    urdf, frames, arrows = read_scene(tmp_path / "out", est.t)
-    assert urdf == lwr4.urdf_path.read_text()
+    urdf, frames, arrows, detected = read_scene(tmp_path / "out", est.t)
+    assert urdf == lwr4.urdf_path.read_text() and detected == str(est.detection.link)
     with AnyReader([tmp_path / "out"]) as reader:  # /tf comes at 50 Hz: the last one before t
         tf = [ns for c, ns, _ in reader.messages() if c.topic == "/tf" and ns <= round(est.t * 1e9)]
     tf_tick = int(np.searchsorted(np.round(np.array(rec.t) * 1e9), tf[-1]))
@@ -97,6 +97,15 @@ def test_bag_result_read_and_plotted(tmp_path: Path, lwr4: RobotModel) -> None:
     np.testing.assert_allclose(tip, estimates[tf_tick].contacts[0].point, atol=1e-12)
     assert main(["plot", str(tmp_path / "out"), "--scene", "0.5,1.2", "--out", str(tmp_path / "scene.png")]) == 0
     assert (tmp_path / "scene.png").stat().st_size > 10_000
+
+    # A bag of a sensor that locates nothing: the view says the contact was detected, not that there is none.
+    blind = VirtualForceSensor(lwr4, locate=False)
+    with BagWriter(tmp_path / "blind", lwr4) as writer:
+        for i in range(len(rec.t)):
+            writer.write(blind.update(rec.t[i], rec.q[i], rec.tau[i], rec.dq[i]))
+    titles = [ax.get_title() for ax in plot_scene(tmp_path / "blind", [0.5, 1.2]).axes]
+    assert titles == ["t = 0.50 s: no contact",
+                      f"t = 1.20 s: contact detected on link {est.detection.link}, not located"]
 
 
 def test_plot_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -241,22 +241,24 @@ def save_plot(result_path: str | Path, out: str | Path | None = None, title: str
     return out
 
 
-def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[tuple[Array, Array, tuple]]]:
+def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[tuple[Array, Array, tuple]],
+                                                     str | None]:
     """What a viewer shows of a result bag at time ``t`` [s], from the bag alone: the URDF of
     ``/robot_description``, the link frames (4x4, base frame) composed from the last ``/tf``
-    at or before t and the URDF's fixed joints, and the arrows (tail, tip, rgb) of the last
-    ``/vfsensor/contacts`` marker array."""
+    at or before t and the URDF's fixed joints, the arrows (tail, tip, rgb) of the last
+    ``/vfsensor/contacts`` marker array, and the last ``/vfsensor/detection``'s touched link
+    ("" for a contact not isolated; None without a detected contact or that topic)."""
     import xml.etree.ElementTree as ET
 
     from rosbags.highlevel import AnyReader
     from scipy.spatial.transform import Rotation
 
-    from vfsensor.ros.adapter import CONTACTS, ROBOT_DESCRIPTION, TF
+    from vfsensor.ros.adapter import CONTACTS, DETECTION, ROBOT_DESCRIPTION, TF
 
     stop = int(round(t * 1e9)) + 1
     last: dict[str, Any] = {}
     with AnyReader([Path(path)]) as reader:
-        wanted = [c for c in reader.connections if c.topic in (ROBOT_DESCRIPTION, TF, CONTACTS)]
+        wanted = [c for c in reader.connections if c.topic in (ROBOT_DESCRIPTION, TF, CONTACTS, DETECTION)]
         for c, _, raw in reader.messages(connections=wanted, stop=stop):
             last[c.topic] = reader.deserialize(raw, c.msgtype)
     if ROBOT_DESCRIPTION not in last or TF not in last:
@@ -295,7 +297,20 @@ def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[
         if m.action == 0 and m.type == 0 and len(m.points) == 2:
             arrows.append((np.array([m.points[0].x, m.points[0].y, m.points[0].z]),
                            np.array([m.points[1].x, m.points[1].y, m.points[1].z]), (m.color.r, m.color.g, m.color.b)))
-    return urdf, frames, arrows
+    detected = None
+    if DETECTION in last:
+        kv = {v.key: v.value for v in last[DETECTION].status[0].values}
+        detected = kv.get("link", "") if kv.get("contact") == "true" else None
+    return urdf, frames, arrows, detected
+
+
+def _scene_title(arrows: list[Any], detected: str | None) -> str:
+    """What the view says of a moment: its located contacts, or a detected one without a point."""
+    if arrows:
+        return f"{len(arrows)} contact(s)"
+    if detected is None:
+        return "no contact"
+    return f"contact detected on link {detected}, not located" if detected else "contact detected, not located"
 
 
 def plot_scene(path: str | Path, times: list[float], force_scale: float = 0.01) -> Any:
@@ -313,11 +328,11 @@ def plot_scene(path: str | Path, times: list[float], force_scale: float = 0.01) 
     fig = plt.figure(figsize=(4.4 * len(times), 4.8), constrained_layout=True)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, 1, 2))
     scenes = [read_scene(path, t) for t in times]
-    points = np.array([F[:3, 3] for _, frames, arrows in scenes for F in frames.values()]
-                      + [a[0] for _, _, arrows in scenes for a in arrows])
+    points = np.array([F[:3, 3] for _, frames, _, _ in scenes for F in frames.values()]
+                      + [a[0] for _, _, arrows, _ in scenes for a in arrows])
     centre, half = (points.max(0) + points.min(0)) / 2, np.max(np.ptp(points, 0)) / 2 + 0.15
     bottom = min(points[:, 2].min() - 0.05, centre[2] - half)
-    for i, (t, (urdf, frames, arrows)) in enumerate(zip(times, scenes)):
+    for i, (t, (urdf, frames, arrows, detected)) in enumerate(zip(times, scenes)):
         ax = fig.add_subplot(1, len(times), i + 1, projection="3d")
         root = ET.fromstring(urdf)
         colors = {m.get("name"): m.find("color") for m in root.iter("material") if m.find("color") is not None}
@@ -360,5 +375,5 @@ def plot_scene(path: str | Path, times: list[float], force_scale: float = 0.01) 
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                zlim=(bottom, bottom + 2 * half), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         ax.view_init(elev=20, azim=-60)
-        ax.set_title(f"t = {t:.2f} s: " + (f"{len(arrows)} contact(s)" if arrows else "no contact located"))
+        ax.set_title(f"t = {t:.2f} s: " + _scene_title(arrows, detected))
     return fig
