@@ -127,9 +127,7 @@ def _read_bag(path: Path) -> Result:
                 if c.topic == RESIDUAL:
                     values.setdefault(c.topic, []).append(np.asarray(msg.effort, dtype=float))
                 elif c.topic == DETECTION:
-                    kv = {v.key: v.value for v in msg.status[0].values}
-                    values.setdefault(c.topic, []).append((kv.get("contact") == "true", kv.get("link", ""),
-                                                           kv.get("kind", "none")))
+                    values.setdefault(c.topic, []).append(_detection(msg))
                 else:
                     v = msg.wrench.force if c.topic.endswith("/wrench") else msg.vector
                     values.setdefault(c.topic, []).append((v.x, v.y, v.z))
@@ -297,11 +295,14 @@ def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[
         if m.action == 0 and m.type == 0 and len(m.points) == 2:
             arrows.append((np.array([m.points[0].x, m.points[0].y, m.points[0].z]),
                            np.array([m.points[1].x, m.points[1].y, m.points[1].z]), (m.color.r, m.color.g, m.color.b)))
-    detected = None
-    if DETECTION in last:
-        kv = {v.key: v.value for v in last[DETECTION].status[0].values}
-        detected = kv.get("link", "") if kv.get("contact") == "true" else None
-    return urdf, frames, arrows, detected
+    contact, touched, _ = _detection(last[DETECTION]) if DETECTION in last else (False, "", "none")
+    return urdf, frames, arrows, touched if contact else None
+
+
+def _detection(msg: Any) -> tuple[bool, str, str]:
+    """A ``/vfsensor/detection`` DiagnosticArray's (contact, link ("" if not isolated), kind)."""
+    kv = {v.key: v.value for v in msg.status[0].values}
+    return kv.get("contact") == "true", kv.get("link", ""), kv.get("kind", "none")
 
 
 def _scene_title(arrows: list[Any], detected: str | None) -> str:
