@@ -197,9 +197,11 @@ def _sub(u: Any, v: Any) -> Vec:
 def _box_bound(p: Sequence[float], half: list[float]) -> float:
     """Signed distance [m] of a point p to the box of half sides ``half`` about the origin
     (plain floats): a lower bound of the distance to anything inside the box."""
-    q = [abs(v) - e for v, e in zip(p, half)]
-    out = math.sqrt(sum(v * v for v in q if v > 0))
-    return out if out > 0 else max(q)
+    x, y, z = abs(p[0]) - half[0], abs(p[1]) - half[1], abs(p[2]) - half[2]
+    if x <= 0 and y <= 0 and z <= 0:
+        return max(x, y, z)
+    x, y, z = max(x, 0.0), max(y, 0.0), max(z, 0.0)
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def closest_on_triangles(p: Array, a: Array, b: Array, c: Array) -> Array:
@@ -492,8 +494,10 @@ class RobotSurface:
         self._one_link = np.concatenate(links)
         self._one_R, self._one_t = np.concatenate(rots).reshape(-1, 3, 3), np.concatenate(origins).reshape(-1, 3)
         self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
-        self._one_link_list, self._one_R_list, self._one_t_list = (self._one_link.tolist(), self._one_R.tolist(),
-                                                                   self._one_t.tolist())
+        # per entry, in plain Python for the per-point loop: closest-point function (None for
+        # a mesh), size or mesh, link, rotation and origin in the link frame
+        self._few = [(_CLOSEST1.get(kind), shape, link, R, t) for (kind, shape), link, R, t
+                     in zip(self._one, self._one_link.tolist(), self._one_R.tolist(), self._one_t.tolist())]
 
     FEW = 8  # exact queries of at most this many points take the nearest-first path
 
@@ -605,43 +609,47 @@ class RobotSurface:
         the best distance."""
         # every point in every link's frame, R^T (x - o), once: the bounding spheres' centres
         # are in their links' frames, and so are the primitives examined
-        local = np.einsum("lji,nlj->nli", rotations, pts[:, None, :] - positions)  # (N, n + 1, 3)
-        diff = local[:, self._one_link] - self._one_t  # (N, P, 3)
-        lower = np.sqrt(np.einsum("npi,npi->np", diff, diff)) - self._one_bound
-        found: list[tuple[int, Any, float, Any]] = []  # per point: primitive, point, distance, normal
+        local = np.matmul(pts[:, None, None, :] - positions[:, None, :], rotations)[:, :, 0]  # (N, n + 1, 3)
+        diff = local.take(self._one_link, axis=1) - self._one_t  # (N, P, 3)
+        lower = np.sqrt(np.add.reduce(diff * diff, axis=2)) - self._one_bound
+        few, count = self._few, len(self._few)
+        found: list[tuple[int, Any, float, Any]] = []  # per point: entry, point, distance, normal
         for in_links, low in zip(local.tolist(), lower.tolist()):
-            best: tuple[int, Any, float, Any] = (0, None, np.inf, None)
-            heap = [(b, j, False) for j, b in enumerate(low)]  # (lower bound, primitive, bound refined)
+            best: tuple[int, Any, float, Any] = (0, None, math.inf, None)
+            heap = list(zip(low, range(count)))  # (lower bound, entry); entry + count: its bound refined
             heapq.heapify(heap)
             while heap:
-                bound, j, refined = heapq.heappop(heap)
+                bound, j = heapq.heappop(heap)
                 if bound >= best[2]:
                     break
-                kind, shape = self._one[j]
-                in_link = in_links[self._one_link_list[j]]
+                refined = j >= count
+                if refined:
+                    j -= count
+                closest, shape, link, R, t = few[j]
+                in_link = in_links[link]
                 hit: tuple[Any, float, Any]
-                if isinstance(shape, _LinkMesh):  # a link-frame point; the result about the centre
+                if closest is None:  # a mesh: a link-frame point; the result about its centre
                     if not refined:  # its box about its centre, tighter on long links: solved in its turn
-                        box = _box_bound(_sub(in_link, shape.centre_list), shape.half)
+                        box = _box_bound(_sub(in_link, t), shape.half)
                         if box > bound:
-                            heapq.heappush(heap, (box, j, True))
+                            heapq.heappush(heap, (box, j + count))
                             continue
                     c, d, n = shape.exact1(np.array(in_link))
-                    hit = (_sub(c, shape.centre_list), d, n)
+                    hit = (_sub(c, t), d, n)
                 else:
-                    hit = _CLOSEST1[kind](_rotate_t(self._one_R_list[j], _sub(in_link, self._one_t_list[j])), shape)
+                    hit = closest(_rotate_t(R, _sub(in_link, t)), shape)
                 if hit[1] < best[2]:
                     best = (j, hit[0], hit[1], hit[2])
             found.append(best)
         # the winners back to the base frame in plain floats (cheaper than NumPy for a few points)
         point, normal = [], []
         for j, c, _, n in found:
-            link, t = self._one_link_list[j], self._one_t_list[j]
-            R, Rp = rotations[link].tolist(), self._one_R_list[j]
+            _, _, link, Rp, t = few[j]
+            R = rotations[link].tolist()
             point.append(_add(_rotate(R, _add(_rotate(Rp, c), t)), positions[link].tolist()))
             normal.append(_rotate(R, _rotate(Rp, n)))
         return SurfaceQuery(np.array(point), np.array([f[2] for f in found]),
-                            self._one_link[[f[0] for f in found]], np.array(normal))
+                            self._one_link.take([f[0] for f in found]), np.array(normal))
 
     def distance(self, q: Any, points: Any, placements: tuple[Array, Array] | None = None) -> Array:
         """Signed distance [m] (N,) of base-frame points to the robot surface."""
