@@ -496,8 +496,9 @@ class RobotSurface:
         self._one_bound = np.concatenate([*self._bounds, self._mesh_radii])
         # per entry, in plain Python for the per-point loop: closest-point function (None for
         # a mesh), size or mesh, link, rotation and origin in the link frame
-        self._few = [(_CLOSEST1.get(kind), shape, link, R, t) for (kind, shape), link, R, t
-                     in zip(self._one, self._one_link.tolist(), self._one_R.tolist(), self._one_t.tolist())]
+        self._few: list[tuple[Any, Any, int, Any, Any]] = [
+            (_CLOSEST1.get(kind), shape, link, R, t) for (kind, shape), link, R, t
+            in zip(self._one, self._one_link.tolist(), self._one_R.tolist(), self._one_t.tolist())]
 
     FEW = 8  # exact queries of at most this many points take the nearest-first path
 
