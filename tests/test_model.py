@@ -112,3 +112,16 @@ def test_payload_and_perturbation_change_the_dynamics(lwr4: RobotModel) -> None:
     other = lwr4.perturbed(seed=3)
     assert not np.allclose(other.gravity(q), lwr4.gravity(q))
     np.testing.assert_allclose(RobotModel("lwr4").gravity(q), lwr4.gravity(q))  # original untouched
+
+
+def test_every_non_finite_entry_is_caught_and_no_large_value_is_mistaken_for_one(lwr4: RobotModel) -> None:
+    # NaN and +-inf anywhere are caught, and the largest floats are not mistaken for them
+    for bad in (np.nan, np.inf, -np.inf):
+        for j in range(7):
+            q = np.zeros(7)
+            q[j] = bad
+            with pytest.raises(InputError, match="NaN or infinite"):
+                lwr4.check_q(q)
+    huge = np.full(7, np.finfo(float).max)
+    huge[::2] *= -1
+    assert np.array_equal(lwr4.check_q(huge), huge)

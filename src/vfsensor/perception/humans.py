@@ -30,6 +30,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from vfsensor._checks import all_finite
 from vfsensor.errors import InputError
 from vfsensor.perception.localization import check_hands
 from vfsensor.perception.surface import RobotSurface
@@ -50,7 +51,7 @@ def tracked_hands(hands: Any) -> Array:
         arr = arr.reshape(-1, 3)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"hand positions must have shape (k, 3) [m], got {arr.shape}")
-    if np.isfinite(arr).all():  # every hand tracked: the common case, checked in one pass
+    if all_finite(arr):  # every hand tracked: the common case, checked in one pass
         return arr
     if np.isinf(arr).any():
         raise InputError(f"hand positions rows {np.flatnonzero(np.isinf(arr).any(axis=1)).tolist()} "

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vfsensor._checks import all_finite
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
 from vfsensor.perception.surface import RobotSurface, sample_surface
@@ -54,7 +55,7 @@ def check_hands(hands: Any, name: str = "hands") -> Array:
         arr = arr.reshape(0, 3)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(f"{name} must have shape (k, 3) (k hand positions, base frame [m]), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not all_finite(arr):
         raise InputError(f"{name} contain NaN or infinite values (rows "
                          f"{np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}): drop untracked hands first")
     return arr
