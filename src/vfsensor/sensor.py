@@ -41,6 +41,7 @@ LIMIT_FACTOR = 10.0  # a reading beyond this many times the URDF's limit is no m
 DEFAULT_RESIDUAL_STD = 0.05  # [Nm] assumed residual noise until a tare measures it
 MIN_RESIDUAL_STD = 1e-3  # [Nm] a measured noise is not taken below this
 POINT_STRIDE = 7  # ticks between refreshes of one axis of the force change a point's spread causes
+SPREAD_RATIO = 2.0  # a spread changed by more than this factor (either way) measures its force change anew
 LOCALIZER_STD = 0.02  # [Nm] the least residual noise the camera-free localizer assumes
 FAR_FROM_SURFACE = 0.03  # [m] a given contact point farther than this from its link's surface is suspect
 
@@ -617,9 +618,10 @@ class VirtualForceSensor:
         s dF/dp, taken per axis as the larger of the changes from the point's force ``at``
         (k, 3) [N] to the estimates at +-s (a central difference would cancel where the force
         peaks at the point, near a singular Jacobian, and call a phantom force certain). All three axes when a contact
-        starts or its links change, then one axis every POINT_STRIDE ticks in turn (the
-        geometry changes slowly; two estimates in a tick instead of six keep the tick's time
-        even), the others scaled with the spread meanwhile (the change is about s dF/dp)."""
+        starts, its links change or a spread changes by more than SPREAD_RATIO, then one axis
+        every POINT_STRIDE ticks in turn (the geometry changes slowly; two estimates in a tick
+        instead of six keep the tick's time even), the others scaled with the spread meanwhile
+        (the change is about s dF/dp)."""
         self._point_ticks += 1
         key = [(p.link, p.spread if p.source == "residual" else 0.0) for p in points]
         links = [link for link, _ in key]
@@ -637,9 +639,13 @@ class VirtualForceSensor:
             if spread <= 0:
                 change[k] = 0.0
                 continue
-            todo = axes if before > 0 else (0, 1, 2)  # a spread that was 0 has no change to scale
-            if before > 0 and spread != before:
-                change[k] *= spread / before
+            # the change scales with a spread that moves a little; one that was 0 or moved by more
+            # than SPREAD_RATIO either way is measured again (the force is far from linear in the
+            # point near a singular Jacobian: a 15 cm spread that shrank to 8 mm once hid 0.7 kN)
+            ratio = spread / before if before > 0 else 0.0
+            todo = axes if 1 / SPREAD_RATIO <= ratio <= SPREAD_RATIO else (0, 1, 2)
+            if todo is axes and ratio != 1.0:
+                change[k] *= ratio
             for a in todo:
                 ends = []
                 for sign in (1.0, -1.0):
