@@ -160,13 +160,13 @@ class ContactDetector:
     def isolate(self, r: Array) -> int | None:
         """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
         distal joint with a significant residual), or None when r is all zero."""
-        size = np.abs(r)
-        significant = (size > self.isolation_threshold).nonzero()[0]
-        if significant.size:
-            return int(significant[-1]) + 1
+        values, levels = r.tolist(), self.isolation_threshold.tolist()  # a few floats: cheaper in Python
+        for j in range(len(values) - 1, -1, -1):
+            if abs(values[j]) > levels[j]:
+                return j + 1
         # Above the detection threshold but no joint alone significant (norm mode, many
         # small torques): the relatively largest joint is the best evidence.
-        ratio = size / self.isolation_threshold
+        ratio = np.abs(r) / self.isolation_threshold
         return int(np.argmax(ratio)) + 1 if np.any(ratio > 0) else None
 
     def update(self, t: float, r: Any) -> Detection:
@@ -185,7 +185,7 @@ class ContactDetector:
         # First-order high-pass y' = -y/tau + x', exact for a ramp between samples.
         if self._r_prev is not None and self._t is not None:
             dt = t - self._t
-            if dt != self._dt:
+            if not abs(dt - self._dt) <= 1e-9 * dt:  # a rate change, not a stamp's rounding
                 tau = 1.0 / (2.0 * np.pi * self.highpass_cutoff)
                 a = math.exp(-dt / tau)
                 self._dt, self._hp = dt, (a, tau / dt * (1.0 - a))

@@ -222,7 +222,7 @@ class ForceEstimate:
             return std.copy()
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray) and self.rank:  # sqrt(diag(V diag(inv^2) V^T) var)
-            std = np.hypot.reduce(Vt[: self.rank].T * inv, axis=1) * math.sqrt(var)
+            std = np.sqrt((inv * inv * var) @ np.square(Vt[: self.rank]))
         else:
             std = np.sqrt(np.maximum(self.covariance.diagonal(), 0.0))
         return std.reshape(-1, 3) if self.moments is None else std.reshape(-1, 6)[:, :3]
@@ -271,9 +271,10 @@ def stacked_jacobian_t(state: ModelState, contacts: Sequence[ContactPoint],
     return np.hstack([_jacobian_t(state, c.link, c.point, full_wrench) for c in contacts])
 
 
-def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool) -> Array:
-    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3)."""
-    J = state.point_jacobian(link, point)
+def _jacobian_t(state: ModelState, link: int, point: Array, full_wrench: bool, local: Array | None = None) -> Array:
+    """J_c^T (n, 3) (or (n, 6)) of a base-frame point on ``link``, eq. (3) (``local``: the
+    same point in the link's frame, if known)."""
+    J = state.point_jacobian(link, point) if local is None else state.link_point_jacobian(link, local)
     return J.T if full_wrench else J[:3].T
 
 
@@ -354,14 +355,17 @@ class ForceEstimator:
 
         self._svd = dgesdd
 
-    def estimate(self, state: ModelState, r: Array, links: Sequence[int], points: Sequence[Array]) -> ForceEstimate:
+    def estimate(self, state: ModelState, r: Array, links: Sequence[int], points: Sequence[Array],
+                 local: Sequence[Array] | None = None) -> ForceEstimate:
         """The estimate for contacts already checked (int links in 1..n, finite (3,) float
-        base-frame points [m]) and a finite (n,) residual r [Nm]."""
+        base-frame points [m]) and a finite (n,) residual r [Nm]; ``local``: the same points
+        in their links' frames, when the caller has them."""
         full = self.full_wrench
+        at = local if local is not None else [None] * len(links)
         if len(links) == 1:
-            A = _jacobian_t(state, links[0], points[0], full)  # (n, m)
+            A = _jacobian_t(state, links[0], points[0], full, at[0])  # (n, m)
         else:
-            A = np.hstack([_jacobian_t(state, link, p, full) for link, p in zip(links, points)])
+            A = np.hstack([_jacobian_t(state, link, p, full, x) for link, p, x in zip(links, points, at)])
         n, m = A.shape
         if self.weight is not None:
             A = A * self.weight[:, None]

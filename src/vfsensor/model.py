@@ -395,12 +395,24 @@ class ModelState:
 
     def point_jacobian(self, link: int, point: Array) -> Array:
         """(6, n) Jacobian of a base-frame point (3,) [m] fixed to link ``link`` (a valid index):
-        its velocity (eq. (3)), then the link's angular velocity, base axes (Pinocchio's frame
-        Jacobian at the point's placement on the link)."""
+        its velocity (eq. (3)), then the link's angular velocity, base axes."""
         R, o = self.frame(link)
+        return self.link_point_jacobian(link, R.T @ (point - o))
+
+    def link_point(self, link: int, local: Array) -> Array:
+        """A point (3,) [m] given in the frame of link ``link`` (a valid index), in the base frame."""
+        frame = self._frames.get(link)
+        if frame is not None:
+            return frame[0] @ local + frame[1]
+        self._kinematics()
+        return self.robot.data.oMi[link].act(local)  # one call: no frame taken out for it
+
+    def link_point_jacobian(self, link: int, local: Array) -> Array:
+        """``point_jacobian`` of a point (3,) [m] given in the frame of link ``link`` (Pinocchio's
+        frame Jacobian at the point's placement on the link)."""
         self._kinematics()
         robot = self.robot
-        robot._placement.translation = R.T @ (point - o)
+        robot._placement.translation = local
         return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 

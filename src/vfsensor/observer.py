@@ -124,17 +124,23 @@ class MomentumObserver:
         p = state.momentum
         if self.state is not None and self._t is not None:
             dt = t - self._t
-            if dt != self._dt:  # the same rate every tick: one exp per rate change
-                a = np.exp(-self.gain * dt)
-                self._dt, self._a, self._b = dt, a, (1.0 - a) / dt
+            a, b = self._pole(dt)
             # Momentum balance over the step, whose mean rate is the held filter input: the
             # drive torque was held since the last sample, the model terms vary smoothly:
             # u = (p - p_prev) / dt - tau_prev - (beta + beta_prev) / 2, r = a r + (1 - a) u.
             u_dt = p - self._p - dt * (half_beta + self._held)
-            self.residual = self._a * self.residual + self._b * u_dt
+            self.residual = a * self.residual + b * u_dt
         self._t, self._q, self._p, self.state = float(t), q, p, state
         self._held = applied + half_beta  # the previous sample's terms of the next balance
         return self.residual
+
+    def _pole(self, dt: float) -> tuple[Array, Array]:
+        """The filter's pole a = exp(-K_I dt) (n,) and (1 - a) / dt [1/s] for a step of dt [s],
+        kept while the rate holds (one exp per rate change, not per time stamp's rounding)."""
+        if not abs(dt - self._dt) <= 1e-9 * dt:
+            a = np.exp(-self.gain * dt)
+            self._dt, self._a, self._b = dt, a, (1.0 - a) / dt
+        return self._a, self._b
 
     def step_many(self, t: Array, q: Array, tau: Array, dq: Array) -> tuple[Array, list[ModelState]]:
         """``step`` for N >= 1 samples in turn, inputs already checked: t (N,) [s] increasing
@@ -158,14 +164,12 @@ class MomentumObserver:
             t_prev = np.concatenate([[self._t], t[:-1]])
             p_prev, held_prev = np.vstack([self._p, p[:-1]]), np.vstack([self._held, held[:-1]])
         if first < len(t):
-            dt = (t[first:] - t_prev)[:, None]
-            u_dt = p[first:] - p_prev - dt * (half_beta[first:] + held_prev)
-            a = np.exp(-self.gain * dt)
-            b = (1.0 - a) / dt
+            dt = t[first:] - t_prev
+            u_dt = p[first:] - p_prev - dt[:, None] * (half_beta[first:] + held_prev)
             r = self.residual
-            for k in range(len(u_dt)):
-                r = out[first + k] = a[k] * r + b[k] * u_dt[k]
-            self._dt, self._a, self._b = float(dt[-1, 0]), a[-1], b[-1]
+            for k, dt_k in enumerate(dt.tolist()):
+                a, b = self._pole(dt_k)
+                r = out[first + k] = a * r + b * u_dt[k]
         self.residual = out[-1].copy()
         self._t, self._q, self._p, self.state, self._held = float(t[-1]), q[-1], p[-1], states[-1], held[-1]
         return out, states
