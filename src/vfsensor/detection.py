@@ -207,10 +207,12 @@ class ContactDetector:
                 self._collision = False
         else:  # in contact: look for its end
             if self._above(rc, self.release_ratio):
-                self._collision |= float(hp @ hp) > self._collision2
-                link = self.isolate(rc)
-                if link is not None and (self._link is None or link > self._link):
-                    self._link = link
+                if not self._collision:  # (a collision stays one until the contact ends)
+                    self._collision = float(hp @ hp) > self._collision2
+                if self._link != self.n:  # (the isolated link only moves outward)
+                    link = self.isolate(rc)
+                    if link is not None and (self._link is None or link > self._link):
+                        self._link = link
             else:
                 self._onset, self._pending, self._link, self._collision = None, None, None, False
         if self._onset is None:

@@ -569,9 +569,8 @@ class VirtualForceSensor:
 
     def _estimate(self, state: ModelState, residual: Array, detection: Detection,
                   points: list[_Point]) -> tuple[list[EstimatedContact], ForceEstimate]:
-        links = [p.link for p in points]
-        local = [p.local for p in points]
-        world = [state.link_point(p.link, p.local) for p in points]  # the points, base frame, this tick
+        links, local = [p.link for p in points], [p.local for p in points]
+        world = [state.link_point(link, x) for link, x in zip(links, local)]  # the points, base frame, this tick
         forces = self._estimator.estimate(state, residual, links, world, local)
         std, point_cov = forces.force_std(), None
         if points[0].source == "residual" and any(p.spread > 0 for p in points):
