@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vfsensor.benchmark import fixed_work
 from vfsensor.detection import ContactDetector
 from vfsensor.estimation import ContactPoint, estimate_forces, stacked_jacobian_t
 from vfsensor.model import RobotModel
@@ -303,6 +304,20 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
         "s_min_mm": [float(1e3 * np.min(s_min)), float(1e3 * np.median(s_min))] if s_min else [], "times": est_times}
 
 
+def _host(seconds: float, count: int) -> dict[str, list[float]]:
+    """Wall and CPU time [us] (median, p99, max) of a computation that always does the same
+    work, of ``seconds`` [s], timed ``count`` times (as often as the localizer was called):
+    its maximum is what the host alone adds to a call of that length."""
+    work, wall, cpu = fixed_work(seconds), [], []
+    for _ in range(count):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        work()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return {k: [1e6 * float(np.median(v)), 1e6 * float(np.percentile(v, 99)), 1e6 * float(np.max(v))]
+            for k, v in (("time", wall), ("cpu", cpu))}
+
+
 def _stats(values: list[float]) -> list[float]:
     return [float(np.median(values)), float(np.percentile(values, 90))] if values else [float("nan")] * 2
 
@@ -373,6 +388,10 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
     lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
                  f"max {c[2]:.0f} us; a contact's first call: median {table['cpu_first_call_us'][0]:.0f} us, "
                  f"max {table['cpu_first_call_us'][1]:.0f} us")
+    if "host_update_us" in table:
+        h = table["host_update_us"]
+        lines.append(f"  a fixed computation of the median call's length, timed as often: median {h['time'][0]:.0f} us,"
+                     f" p99 {h['time'][1]:.0f} us, max {h['time'][2]:.0f} us (CPU max {h['cpu'][2]:.0f} us)")
     fc = table["first_call"]
     if fc["error_mm"] is not None:
         lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
@@ -413,6 +432,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     seed = args.seed + 100 * link + j
                     cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration))
     table = summarize(cases)
+    calls = sum(len(c.get("cpu", [])) for c in cases)
+    table["host_update_us"] = _host(1e-6 * table["cpu_update_us"][0], calls)
     seeds = [args.seed] if args.quick else [args.seed + j for j in range(max(1, count // 2))]
     forces = {label: force_near_singular(args.robot, seeds, noise, duration)
               for label, noise in (("noise-free", False), ("realistic", True))}

@@ -16,7 +16,9 @@ dynamics, a force of 20 N applied where there is a contact):
                        first contact tick and the relocation ticks
     tick_two_contacts  two known points
 
-each with its median and 99th percentile [us] and its ratio to the floor. Offline: samples
+each with its median and 99th percentile [us] and its ratio to the floor; the residual tick's
+maximum beside that of a fixed computation of the same median length timed as often right
+after (``host_max_us``: what the host's interruptions alone add to a call). Offline: samples
 per second and peak memory of ``vfsensor residual`` and ``vfsensor estimate`` (one known
 contact) over a simulated-signal log of ``offline_minutes``. Perception: milliseconds per
 640x480 frame of the self-filter and human extraction on the LWR and the Panda (meshes),
@@ -52,6 +54,31 @@ def _median_ms(fn: Callable[[], Any], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(times))
+
+
+def _seconds(fn: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def fixed_work(seconds: float) -> Callable[[], None]:
+    """A computation that always does the same work, about ``seconds`` [s] long here (NumPy
+    on small arrays, as a tick does): timed many times, its maximum over its median is what
+    the host's interruptions, not the work, add to a call of that length."""
+    A = np.random.default_rng(0).normal(size=(8, 7, 3))
+
+    def unit() -> None:
+        np.linalg.svd(A)
+        (A @ A.transpose(0, 2, 1)).sum()
+
+    once = float(np.median([_seconds(unit) for _ in range(200)]))
+    reps = range(max(1, round(seconds / once)))
+
+    def work() -> None:
+        for _ in reps:
+            unit()
+    return work
 
 
 def motion(robot: RobotModel, ticks: int, dt: float = 1e-3, first: int = 0) -> tuple[Array, Array, Array, Array]:
@@ -154,6 +181,9 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         out[f"tick_{name}_us"], out[f"tick_{name}_p99_us"] = median, p99
         out[f"tick_{name}_ratio"] = median / (1e6 * case_floor)
     out["tick_residual_max_us"] = 1e6 * max(times)
+    fixed = fixed_work(median * 1e-6)
+    host = [_seconds(fixed) for _ in times]
+    out["host_median_us"], out["host_max_us"] = 1e6 * float(np.median(host)), 1e6 * max(host)
     floor_us, floor_p99 = _stats(floor)
     out = {"floor_us": floor_us, "floor_p99_us": floor_p99} | out
     out["tick_ratio"] = out["tick_no_contact_ratio"]
