@@ -351,9 +351,9 @@ class ForceEstimator:
 
     def prepare(self) -> None:
         """Load LAPACK now (SciPy's import takes about 0.1 s), so that no estimate stalls on it."""
-        from scipy.linalg.lapack import dgesdd
+        from scipy.linalg.lapack import dgesvd
 
-        self._svd = dgesdd
+        self._svd = dgesvd
 
     def estimate(self, state: ModelState, r: Array, links: Sequence[int], points: Sequence[Array],
                  local: Sequence[Array] | None = None) -> ForceEstimate:
@@ -369,8 +369,9 @@ class ForceEstimator:
         n, m = A.shape
         if self.weight is not None:
             A = A * self.weight[:, None]
-        # LAPACK's divide-and-conquer SVD called directly (numpy's wrapper costs twice the
-        # decomposition of so small a matrix); thin unless the null space is needed (m > n)
+        # LAPACK's SVD by QR iteration (faster than divide and conquer at this size) called
+        # directly (numpy's wrapper costs twice the decomposition of so small a matrix); thin
+        # unless the null space is needed (m > n)
         if self._svd is None:
             self.prepare()
         U, s, Vt, info = self._svd(A, 1, int(m > n))  # compute_uv, full_matrices
