@@ -66,18 +66,20 @@ def fixed_work(seconds: float) -> Callable[[], None]:
     """A computation that always does the same work, about ``seconds`` [s] long here (NumPy
     on small arrays, as a tick does): timed many times, its maximum over its median is what
     the host's interruptions, not the work, add to a call of that length."""
-    A = np.random.default_rng(0).normal(size=(8, 7, 3))
+    A = np.random.default_rng(0).normal(size=(2, 7, 3))
 
     def unit() -> None:
         np.linalg.svd(A)
         (A @ A.transpose(0, 2, 1)).sum()
 
-    once = float(np.median([_seconds(unit) for _ in range(200)]))
-    reps = range(max(1, round(seconds / once)))
+    reps = 1
 
     def work() -> None:
-        for _ in reps:
+        for _ in range(reps):
             unit()
+
+    for _ in range(3):  # sized on the whole (a unit alone runs faster on a warm cache)
+        reps = max(1, round(reps * seconds / float(np.median([_seconds(work) for _ in range(30)]))))
     return work
 
 
