@@ -349,3 +349,35 @@ def test_no_phantom_force_where_the_residual_cannot_place_the_push() -> None:
             located += 1
     assert located > 1000 and np.max(true) == pytest.approx(20.0, rel=0.01)
     assert largest < 10 * np.max(true)
+
+
+def test_a_spread_that_shrinks_step_by_step_does_not_shrink_the_force_uncertainty_with_it() -> None:
+    """At the tick of ``push-link4`` where the point sits near a singular Jacobian (2.457 s), the
+    force's change over a point's spread is far from linear in the spread: a spread that shrinks
+    from 15 cm to 12 mm by 0.6 a tick, its change scaled down each tick, ended a hundred times
+    under the variance measured at 12 mm directly (how a 0.75 kN phantom hid behind a 12 N
+    std). Kept, and measured anew whenever the spread halves, it stays within 4x."""
+    from vfsensor.sensor import _Point
+    from vfsensor.sim.scenarios import scenario
+
+    rec = scenario("push-link4").run(3.0, None, False)
+    t, q, dq, tau = rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau")
+    sensor = VirtualForceSensor("lwr4", gain=50.0)
+    for k in range(len(t)):
+        estimate = sensor.update(t[k], q[k], tau[k], dq[k])
+        if t[k] >= 2.456 and estimate.contacts:
+            break
+    c, state, r = estimate.contacts[0], estimate.state, estimate.residual
+    local = state.to_local(c.link, c.point)
+
+    def covariance(spreads: list[float]) -> np.ndarray:
+        fresh = VirtualForceSensor("lwr4", gain=50.0)
+        at = fresh._estimator.estimate(state, r, [c.link], [c.point]).forces
+        for spread in spreads:
+            var = fresh._point_covariance(state, r, [_Point(c.link, local, "residual", spread)], [c.point], at)
+        return var[0]
+
+    spreads = [0.15 * 0.6**j for j in range(6)]
+    stepwise, direct = covariance(spreads), covariance(spreads[-1:])
+    assert np.trace(direct) > 100.0**2  # a steep place: the force moves by hundreds of N within 12 mm
+    assert 0.25 < np.trace(stepwise) / np.trace(direct) < 4.0

@@ -120,6 +120,19 @@ class Estimate:
         return self.detection.contact
 
 
+@dataclass
+class _Measured:
+    """Where a located point's force change was last measured: its link and point [m] (link
+    frame), and per axis the spread [m] it was measured at, the change (3, 3) [N] and the
+    factor it is scaled by now."""
+
+    link: int
+    local: Array
+    spreads: list[float]
+    change: Array
+    ratios: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
 @dataclass(frozen=True)
 class _Point:
     """A contact point held in its link's frame between sightings."""
@@ -224,8 +237,7 @@ class VirtualForceSensor:
         if self.localizer is not None or self._given:  # forces will be estimated: no stall on SciPy then
             self._estimator.prepare()
         self._residual_std = value
-        self._point_change: Array | None = None  # (k, 3, 3) force change [N] per located point and axis
-        self._point_key: list[tuple[int, float]] = []  # the (link, spread [m]) it was taken at
+        self._measured: list[_Measured | None] = []  # per located point: where its force change was measured
         self._point_var: Array | None = None  # the force covariance [N^2] it gives
 
     def reset(self) -> None:
@@ -236,8 +248,7 @@ class VirtualForceSensor:
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
         self._cross: list[tuple[Array, float]] = []  # with cross_check: the residual's points and spreads [m]
-        self._point_change = self._point_var = None
-        self._point_key = []
+        self._measured, self._point_var = [], None
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
         if self.fallback is not None:
@@ -530,7 +541,7 @@ class VirtualForceSensor:
         if not detection.contact:
             if self._seen and self._seen[0].source == "residual":
                 self._seen = []  # a residual-located contact ends with the contact
-                self._point_change = self._point_var = None  # and its points' force change
+                self._measured, self._point_var = [], None  # and its points' force change
             self._cross = []
             if self.fallback is not None and self.detector.pending and (not self._seen or self.cross_check):
                 # a contact may be declared within min_duration: its evidence and search start
@@ -617,44 +628,50 @@ class VirtualForceSensor:
         point anywhere within its spread s (variance s^2/5 per axis) moves the force by about
         s dF/dp, taken per axis as the larger of the changes from the point's force ``at``
         (k, 3) [N] to the estimates at +-s (a central difference would cancel where the force
-        peaks at the point, near a singular Jacobian, and call a phantom force certain). All three axes when a contact
-        starts, its links change or a spread changes by more than SPREAD_RATIO, then one axis
-        every POINT_STRIDE ticks in turn (the geometry changes slowly; two estimates in a tick
-        instead of six keep the tick's time even), the others scaled with the spread meanwhile
-        (the change is about s dF/dp)."""
+        peaks at the point, near a singular Jacobian, and call a phantom force certain).
+
+        Each axis's change is measured at a spread, then scaled up with a spread that grows
+        (the change is about s dF/dp) and kept while it shrinks, and measured anew every
+        POINT_STRIDE ticks in turn (the geometry changes slowly; two estimates in a tick
+        instead of six keep the tick's time even), when the spread has moved from the one it
+        was measured at by more than SPREAD_RATIO either way, and on all three axes when a
+        contact starts, changes link or moves farther than its spread from where it was
+        measured: near a singular Jacobian the force is far from linear in the point (a 15 cm
+        spread that shrank to 8 mm, its change scaled down, once kept a 12 N std on a 0.75 kN
+        force)."""
         self._point_ticks += 1
-        key = [(p.link, p.spread if p.source == "residual" else 0.0) for p in points]
-        links = [link for link, _ in key]
-        change, old = self._point_change, self._point_key
-        axes: tuple[int, ...]
-        if change is None or links != [link for link, _ in old]:
-            change, axes, old = np.zeros((len(points), 3, 3)), (0, 1, 2), key
-        elif self._point_ticks % POINT_STRIDE == 0:
-            axes = ((self._point_ticks // POINT_STRIDE) % 3,)
-        elif key == old and self._point_var is not None:
-            return self._point_var
-        else:
-            axes = ()
-        for k, ((_, spread), (_, before)) in enumerate(zip(key, old)):
+        turn = (self._point_ticks // POINT_STRIDE) % 3 if self._point_ticks % POINT_STRIDE == 0 else None
+        dirty = self._point_var is None or len(self._measured) != len(points)
+        if len(self._measured) != len(points):
+            self._measured = [None] * len(points)
+        links = [p.link for p in points]
+        change = np.zeros((len(points), 3, 3))
+        for k, p in enumerate(points):
+            spread = p.spread if p.source == "residual" else 0.0
+            m = self._measured[k]
             if spread <= 0:
-                change[k] = 0.0
+                dirty |= m is not None
+                self._measured[k] = None
                 continue
-            # the change scales with a spread that moves a little; one that was 0 or moved by more
-            # than SPREAD_RATIO either way is measured again (the force is far from linear in the
-            # point near a singular Jacobian: a 15 cm spread that shrank to 8 mm once hid 0.7 kN)
-            ratio = spread / before if before > 0 else 0.0
-            todo = axes if 1 / SPREAD_RATIO <= ratio <= SPREAD_RATIO else (0, 1, 2)
-            if todo is axes and ratio != 1.0:
-                change[k] *= ratio
-            for a in todo:
-                ends = []
-                for sign in (1.0, -1.0):
-                    moved = list(world)
-                    moved[k] = world[k] + sign * spread * _AXES[a]
-                    ends.append(sign * (self._estimator.estimate(state, residual, links, moved).forces[k] - at[k]))
-                change[k, a] = max(ends, key=lambda d: float(d @ d))
-        self._point_change, self._point_key = change, key
-        self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
+            if m is None or m.link != p.link or float((p.local - m.local) @ (p.local - m.local)) > spread * spread:
+                m = self._measured[k] = _Measured(p.link, p.local, [0.0, 0.0, 0.0], np.zeros((3, 3)))
+            for a in range(3):
+                ratio = spread / m.spreads[a] if m.spreads[a] > 0 else 0.0
+                if a == turn or not 1 / SPREAD_RATIO <= ratio <= SPREAD_RATIO:
+                    ends = []
+                    for sign in (1.0, -1.0):
+                        moved = list(world)
+                        moved[k] = world[k] + sign * spread * _AXES[a]
+                        ends.append(sign * (self._estimator.estimate(state, residual, links, moved).forces[k] - at[k]))
+                    m.change[a], m.spreads[a], ratio = max(ends, key=lambda d: float(d @ d)), spread, 1.0
+                    dirty = True
+                scale = max(ratio, 1.0)  # kept while the spread shrinks: scaled down, it could hide a steeper force
+                dirty |= scale != m.ratios[a]
+                m.ratios[a] = scale
+                change[k, a] = scale * m.change[a]
+        if dirty:
+            self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
+        assert self._point_var is not None
         return self._point_var
 
     def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
