@@ -59,6 +59,21 @@ def test_isolation_names_the_contact_link(lwr4: RobotModel) -> None:
         assert d.contact and d.link == link  # joints beyond the link see nothing
 
 
+def test_isolation_levels_set_after_construction_are_used_and_checked() -> None:
+    det = ContactDetector(7)
+    r = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.2, 0.0])
+    assert det.isolate(r) == 4  # the default 0.5 Nm: no joint significant, the relatively largest
+    det.isolation_threshold = 0.1  # a scalar for every joint
+    assert det.isolate(r) == 6 and det.isolate(r.tolist()) == 6
+    mine = np.full(7, 0.25)
+    det.isolation_threshold = mine
+    assert det.isolate(r) == 4 and mine.flags.writeable  # the caller's array is not taken over
+    with pytest.raises(ValueError, match="read-only"):
+        det.isolation_threshold[5] = 0.01  # a level changes by assignment, so isolate follows it
+    with pytest.raises(InputError, match="isolation_threshold"):
+        det.isolation_threshold = [0.1, 0.2]
+
+
 def test_collision_is_fast_touch_is_slow_and_collision_latches() -> None:
     t = np.arange(0, 1.2, DT)
     touch = 10.0 * np.sin(np.pi * np.clip(t / 0.5, 0, 1)) ** 2  # smooth 0.5 s ramp

@@ -106,7 +106,7 @@ class ContactDetector:
         self._auto_isolation = isolation_threshold is None
         if isolation_threshold is None:
             isolation_threshold = self.threshold if mode == "joint" else 0.5 * float(self.threshold[0])
-        self.isolation_threshold = positive(isolation_threshold, self.n, "isolation_threshold")
+        self.isolation_threshold = isolation_threshold
         self.isolation_sigma = float(positive(isolation_sigma, 1, "isolation_sigma")[0])
         self.isolation_floor = float(positive(isolation_floor, 1, "isolation_floor [Nm]")[0])
         self.bias = np.zeros(self.n)
@@ -146,6 +146,18 @@ class ContactDetector:
         if self._auto_isolation:
             self.isolation_threshold = np.maximum(self.isolation_sigma * self.noise_std, self.isolation_floor)
 
+    @property
+    def isolation_threshold(self) -> Array:
+        """(n,) per-joint level [Nm] of a significant residual (see the class doc); set it to
+        a scalar or (n,) values > 0."""
+        return self._isolation
+
+    @isolation_threshold.setter
+    def isolation_threshold(self, value: Any) -> None:
+        self._isolation = positive(value, self.n, "isolation_threshold").copy()  # (not the caller's array)
+        self._isolation.flags.writeable = False  # changed by assignment only: ``_levels`` follows
+        self._levels = self._isolation.tolist()  # for ``isolate``, in plain floats
+
     def _above(self, r: Array, scale: float) -> bool:
         if self.mode == "norm":
             return float(r @ r) > scale * scale * self._threshold2
@@ -160,13 +172,13 @@ class ContactDetector:
     def isolate(self, r: Array) -> int | None:
         """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
         distal joint with a significant residual), or None when r is all zero."""
-        values, levels = r.tolist(), self.isolation_threshold.tolist()  # a few floats: cheaper in Python
+        values, levels = np.asarray(r, dtype=float).tolist(), self._levels  # a few floats: cheaper in Python
         for j in range(len(values) - 1, -1, -1):
             if abs(values[j]) > levels[j]:
                 return j + 1
         # Above the detection threshold but no joint alone significant (norm mode, many
         # small torques): the relatively largest joint is the best evidence.
-        ratio = np.abs(r) / self.isolation_threshold
+        ratio = np.abs(r) / self._isolation
         return int(np.argmax(ratio)) + 1 if np.any(ratio > 0) else None
 
     def update(self, t: float, r: Any) -> Detection:
