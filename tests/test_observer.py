@@ -86,6 +86,23 @@ def test_per_joint_gains_and_reset(push) -> None:
     np.testing.assert_array_equal(observer.residual, 0.0)  # starts again from the current momentum
 
 
+def test_a_gain_changed_while_running_sets_the_response(push) -> None:
+    """K_I raised from 50 to 1000 /s at the push's onset: r then follows the ideal first-order
+    response of the new gain (the filter's pole is not kept from the old one)."""
+    t, q, tau, dq, tau_ext = (push.array(k) for k in ("t", "q", "tau", "dq", "tau_ext"))
+    onset = int(np.searchsorted(t, PUSH_START))
+    observer = MomentumObserver("lwr4", 50.0)
+    for k in range(onset):
+        observer.update(t[k], q[k], tau[k], dq[k])
+    observer.gain = 1000.0
+    r = np.array([observer.update(t[k], q[k], tau[k], dq[k]) for k in range(onset, onset + 200)])
+    ideal = first_order(t[onset - 1: onset + 200], tau_ext[onset - 1: onset + 200], 1000.0)[1:]
+    scale = np.abs(tau_ext[onset + 199]).max()
+    assert np.abs(r[20:] - ideal[20:]).max() < 0.05 * scale  # the old gain's pole: a third of the torque off
+    with pytest.raises(InputError, match="gain"):
+        observer.gain = 0.0
+
+
 def test_friction_model_removes_joint_friction() -> None:
     viscous = np.array([0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.2])
     world = World("lwr4")

@@ -68,7 +68,7 @@ class MomentumObserver:
     def __init__(self, robot: str | RobotModel, gain: Any = 50.0,
                  friction: JointFriction | None = None) -> None:
         self.robot = RobotModel.load(robot)
-        self.gain = positive(gain, self.robot.n, "observer gain K_I")
+        self.gain = gain
         if friction is not None:
             for name in ("viscous", "coulomb"):
                 if np.ndim(getattr(friction, name)) == 1 and np.size(getattr(friction, name)) != self.robot.n:
@@ -87,6 +87,17 @@ class MomentumObserver:
         self._held: Array = np.zeros(self.robot.n)  # tau + (C^T dq - g) / 2 of the last sample
         # the filter pole a = exp(-K_I dt) of the last dt, and (1 - a) / dt
         self._dt, self._a, self._b = np.nan, np.zeros(self.robot.n), np.zeros(self.robot.n)
+
+    @property
+    def gain(self) -> Array:
+        """K_I [1/s] (n,); set it to a scalar or (n,) values > 0 (the filter's pole follows)."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: Any) -> None:
+        self._gain = positive(value, self.robot.n, "observer gain K_I").copy()
+        self._gain.flags.writeable = False  # changed by assignment only: the pole is kept per rate
+        self._dt = np.nan  # the next step computes its pole anew
 
     @property
     def period(self) -> float:
