@@ -433,7 +433,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration))
     table = summarize(cases)
     calls = sum(len(c.get("cpu", [])) for c in cases)
-    table["host_update_us"] = _host(1e-6 * table["cpu_update_us"][0], calls)
+    table["host_update_us"] = _host(1e-6 * table["time_update_us"][0], calls)
     seeds = [args.seed] if args.quick else [args.seed + j for j in range(max(1, count // 2))]
     forces = {label: force_near_singular(args.robot, seeds, noise, duration)
               for label, noise in (("noise-free", False), ("realistic", True))}

@@ -346,7 +346,7 @@ def test_benchmark_quick_mode_runs() -> None:
     static = result["table"]["static, noise-free"]["links"]
     assert all(row["error_mm"][0] < 5.0 for row in static.values())
     # the host's baseline: a fixed computation sized to the median call
-    assert 0.5 < result["table"]["host_update_us"]["cpu"][0] / result["table"]["cpu_update_us"][0] < 2.0
+    assert 0.5 < result["table"]["host_update_us"]["time"][0] / result["table"]["time_update_us"][0] < 2.0
 
 
 @pytest.mark.slow

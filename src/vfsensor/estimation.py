@@ -365,7 +365,7 @@ class ForceEstimator:
         if len(links) == 1:
             A = _jacobian_t(state, links[0], points[0], full, at[0])  # (n, m)
         else:
-            A = np.hstack([_jacobian_t(state, link, p, full, x) for link, p, x in zip(links, points, at)])
+            A = np.hstack([_jacobian_t(state, link, p, full, x) for link, p, x in zip(links, points, at, strict=True)])
         n, m = A.shape
         if self.weight is not None:
             A = A * self.weight[:, None]

@@ -400,7 +400,8 @@ class ModelState:
         return self.link_point_jacobian(link, R.T @ (point - o))
 
     def link_point(self, link: int, local: Array) -> Array:
-        """A point (3,) [m] given in the frame of link ``link`` (a valid index), in the base frame."""
+        """A point (3,) float array [m] given in the frame of link ``link`` (a valid index), in
+        the base frame."""
         frame = self._frames.get(link)
         if frame is not None:
             return frame[0] @ local + frame[1]
@@ -408,8 +409,8 @@ class ModelState:
         return self.robot.data.oMi[link].act(local)  # one call: no frame taken out for it
 
     def link_point_jacobian(self, link: int, local: Array) -> Array:
-        """``point_jacobian`` of a point (3,) [m] given in the frame of link ``link`` (Pinocchio's
-        frame Jacobian at the point's placement on the link)."""
+        """``point_jacobian`` of a point (3,) float array [m] given in the frame of link ``link``
+        (Pinocchio's frame Jacobian at the point's placement on the link)."""
         self._kinematics()
         robot = self.robot
         robot._placement.translation = local

@@ -337,7 +337,6 @@ class _LinkMesh:
         self._origin, self._at = coal.Transform3s(), coal.Transform3s()
         self.lo, self.hi = vertices.min(axis=0), vertices.max(axis=0)  # its box in the link frame
         self.centre = (self.lo + self.hi) / 2
-        self.centre_list = self.centre.tolist()
         self.half = ((self.hi - self.lo) / 2).tolist()
         self.radius = float(np.max(np.linalg.norm(vertices - self.centre, axis=1)))
 
