@@ -123,14 +123,12 @@ class Estimate:
 @dataclass
 class _Measured:
     """Where a located point's force change was last measured: its link and point [m] (link
-    frame), and per axis the spread [m] it was measured at, the change (3, 3) [N] and the
-    factor it is scaled by now."""
+    frame), and per axis the spread [m] it was measured at and the change (3, 3) [N]."""
 
     link: int
     local: Array
     spreads: list[float]
     change: Array
-    ratios: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -238,7 +236,6 @@ class VirtualForceSensor:
             self._estimator.prepare()
         self._residual_std = value
         self._measured: list[_Measured | None] = []  # per located point: where its force change was measured
-        self._point_var: Array | None = None  # the force covariance [N^2] it gives
 
     def reset(self) -> None:
         """Start again (the tare bias and the attached points are kept)."""
@@ -248,7 +245,7 @@ class VirtualForceSensor:
         self._attached: list[_Point] | None = None  # given points, once resolved to link frames
         self._locating = False  # the camera-free localizer holds a contact's evidence
         self._cross: list[tuple[Array, float]] = []  # with cross_check: the residual's points and spreads [m]
-        self._measured, self._point_var = [], None
+        self._measured = []
         self._point_ticks = 0
         self.explained = True  # whether the residual-located contacts explain r within the noise
         if self.fallback is not None:
@@ -541,7 +538,7 @@ class VirtualForceSensor:
         if not detection.contact:
             if self._seen and self._seen[0].source == "residual":
                 self._seen = []  # a residual-located contact ends with the contact
-                self._measured, self._point_var = [], None  # and its points' force change
+                self._measured = []  # and its points' force change
             self._cross = []
             if self.fallback is not None and self.detector.pending and (not self._seen or self.cross_check):
                 # a contact may be declared within min_duration: its evidence and search start
@@ -641,7 +638,6 @@ class VirtualForceSensor:
         force)."""
         self._point_ticks += 1
         turn = (self._point_ticks // POINT_STRIDE) % 3 if self._point_ticks % POINT_STRIDE == 0 else None
-        dirty = self._point_var is None or len(self._measured) != len(points)
         if len(self._measured) != len(points):
             self._measured = [None] * len(points)
         links = [p.link for p in points]
@@ -650,7 +646,6 @@ class VirtualForceSensor:
             spread = p.spread if p.source == "residual" else 0.0
             m = self._measured[k]
             if spread <= 0:
-                dirty |= m is not None
                 self._measured[k] = None
                 continue
             if m is None or m.link != p.link or float((p.local - m.local) @ (p.local - m.local)) > spread * spread:
@@ -664,15 +659,9 @@ class VirtualForceSensor:
                         moved[k] = world[k] + sign * spread * _AXES[a]
                         ends.append(sign * (self._estimator.estimate(state, residual, links, moved).forces[k] - at[k]))
                     m.change[a], m.spreads[a], ratio = max(ends, key=lambda d: float(d @ d)), spread, 1.0
-                    dirty = True
-                scale = max(ratio, 1.0)  # kept while the spread shrinks: scaled down, it could hide a steeper force
-                dirty |= scale != m.ratios[a]
-                m.ratios[a] = scale
-                change[k, a] = scale * m.change[a]
-        if dirty:
-            self._point_var = np.einsum("kai,kaj->kij", change, change) / 5
-        assert self._point_var is not None
-        return self._point_var
+                # kept while the spread shrinks: scaled down, it could hide a steeper force
+                change[k, a] = max(ratio, 1.0) * m.change[a]
+        return np.einsum("kai,kaj->kij", change, change) / 5
 
     def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
         """No camera or tracker contact: locate from the residual, every tick of the contact
