@@ -226,3 +226,14 @@ def test_bad_hands(lwr4: RobotModel, hands) -> None:
 def test_bad_q(lwr4: RobotModel) -> None:
     with pytest.raises(InputError):
         ContactLocalizer(lwr4).locate(np.zeros(6), [[0, 0, 1]])
+
+
+@pytest.mark.parametrize("points", [[[np.nan, 0, 0]], [[0, 0, np.inf]] * 20, [[0, 0]], np.zeros((2, 2, 3)), "abc"])
+def test_surface_query_rejects_bad_points(lwr4: RobotModel, points) -> None:
+    with pytest.raises(InputError, match="query points"):
+        RobotSurface(lwr4).query(np.zeros(7), points)
+
+
+def test_surface_query_rejects_bad_q(lwr4: RobotModel) -> None:
+    with pytest.raises(InputError):
+        RobotSurface(lwr4).query(np.full(7, np.nan), [[0.0, 0.0, 1.0]])

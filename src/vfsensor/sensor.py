@@ -683,7 +683,7 @@ class VirtualForceSensor:
         elif hands is not None and self.localizer is not None:
             found = self.localizer.nearest(hands, state.placements)
         if found is not None:
-            self._seen = [_Point(c.link, _to_local(state, c.link, c.point), source) for c in found]
+            self._seen = [_Point(c.link, state.to_local(c.link, c.point), source) for c in found]
 
 
 def _array(value: Any, name: str, n: int) -> Array:
@@ -695,12 +695,6 @@ def _array(value: Any, name: str, n: int) -> Array:
 
 
 _AXES = np.eye(3)
-
-
-def _to_local(state: ModelState, link: int, point: Array) -> Array:
-    """A checked base-frame point [m] in the frame of link ``link`` (a valid index)."""
-    R, o = state.frame(link)
-    return R.T @ (point - o)
 
 
 def _well_determined(P: Array, total: Array, force: Array, limit: float) -> tuple[Array, int, Array]:

@@ -31,6 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from vfsensor._checks import all_finite
+from vfsensor.errors import InputError
 from vfsensor.model import LinkShape, RobotModel
 
 Array = NDArray[np.float64]
@@ -521,8 +523,8 @@ class RobotSurface:
                 farther (by bounding spheres and boxes) are skipped; skipped points get distance inf,
                 link -1, point NaN; results below ``reach`` are exact.
         """
+        pts = _points(points)
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
         N = len(pts)
         if reach is None and 0 < N <= self.FEW and len(self._one):
             return self._query_few(pts, rotations, positions)
@@ -757,3 +759,17 @@ def sample_surface(robot: RobotModel, spacing: float = 0.005) -> tuple[list[Arra
     """The points of ``surface_samples`` alone: per link (0 = base .. n) (V_i, 3) [m] in the
     link frame, and the link list."""
     return [points for points, _ in surface_samples(robot, spacing)], list(range(robot.n + 1))
+
+
+def _points(points: Any) -> Array:
+    """Query points as a checked (N, 3) float array [m] (one point may be given as (3,))."""
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"query points must be numeric, shape (N, 3) [m], got {type(points).__name__}") from exc
+    if pts.ndim not in (1, 2) or pts.shape[-1] != 3:
+        raise InputError(f"query points must have shape (N, 3) [m], got {pts.shape}")
+    pts = pts.reshape(-1, 3)
+    if not (all_finite(pts) if len(pts) <= RobotSurface.FEW else np.isfinite(pts).all()):
+        raise InputError("query points contain NaN or infinite values")
+    return pts
