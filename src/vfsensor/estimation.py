@@ -175,8 +175,12 @@ class ForceEstimate:
         """(m, m) covariance of the stacked estimate [N^2, N^2 m, N^2 m^2] (see the class doc)."""
         cov = self._derived.get("covariance")
         if cov is None:
-            var, gain = self._factors[4], self.gain
-            cov = (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
+            _, inv, Vt, weight, var = self._factors
+            if weight is None and not isinstance(var, np.ndarray):  # gain gain^T = V diag(inv^2) V^T
+                cov = (Vt[: self.rank].T * (inv * inv * var)) @ Vt[: self.rank]
+            else:
+                gain = self.gain
+                cov = (gain * var) @ gain.T if isinstance(var, np.ndarray) else var * (gain @ gain.T)
             self._derived["covariance"] = cov
         return cov
 

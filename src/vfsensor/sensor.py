@@ -610,7 +610,7 @@ class VirtualForceSensor:
             if point_cov is not None and p.spread > 0:
                 b = block * k
                 total = forces.covariance[b: b + 3, b: b + 3] + point_cov[k]
-                P, dims, force = _well_determined(P, total, force, (0.5 * self.force_scale) ** 2)
+                P, dims, force = _well_determined(P, dims, total, force, (0.5 * self.force_scale) ** 2)
             moment = None if forces.moments is None else forces.moments[k]
             apart = None
             if self._cross and p.source in ("camera", "hands"):
@@ -661,7 +661,7 @@ class VirtualForceSensor:
                     m.change[a], m.spreads[a], ratio = max(ends, key=lambda d: float(d @ d)), spread, 1.0
                 # kept while the spread shrinks: scaled down, it could hide a steeper force
                 change[k, a] = max(ratio, 1.0) * m.change[a]
-        return np.einsum("kai,kaj->kij", change, change) / 5
+        return change.transpose(0, 2, 1) @ change / 5
 
     def _from_residual(self, t: float, state: ModelState, residual: Array, detection: Detection) -> None:
         """No camera or tracker contact: locate from the residual, every tick of the contact
@@ -697,17 +697,23 @@ def _array(value: Any, name: str, n: int) -> Array:
 _AXES = np.eye(3)
 
 
-def _well_determined(P: Array, total: Array, force: Array, limit: float) -> tuple[Array, int, Array]:
-    """Of a contact's observed force directions (the range of its projector P (3, 3)), those
-    whose total variance (``total`` (3, 3) [N^2]: the noise's and the point's uncertainty's) is
-    under ``limit`` [N^2]: their projector, their number and the force (3,) [N] in them. A point
-    that may lie anywhere within a wide spread moves the force along some directions by more
-    than forces are large: the force there is not known, and reporting it would pass a phantom
-    force on (to an admittance controller, say)."""
-    values, vectors = _eigh(P)
-    observed = vectors[:, values > 0.5]
-    if not observed.shape[1]:
-        return P, 0, force
+def _well_determined(P: Array, dims: int, total: Array, force: Array,
+                     limit: float) -> tuple[Array, int, Array]:
+    """Of a contact's observed force directions (the range of its projector P (3, 3), of
+    rank ``dims``), those whose total variance (``total`` (3, 3) [N^2]: the noise's and the
+    point's uncertainty's) is under ``limit`` [N^2]: their projector, their number and the
+    force (3,) [N] in them. A point that may lie anywhere within a wide spread moves the force
+    along some directions by more than forces are large: the force there is not known, and
+    reporting it would pass a phantom force on (to an admittance controller, say)."""
+    if dims == 3:  # P is the identity
+        if _below(total, limit):
+            return P, 3, force
+        observed = _AXES
+    else:
+        values, vectors = _eigh(P)
+        observed = vectors[:, values > 0.5]
+        if not observed.shape[1]:
+            return P, 0, force
     variances, axes = _eigh(observed.T @ total @ observed)
     keep = variances < limit
     if keep.all():
@@ -715,6 +721,15 @@ def _well_determined(P: Array, total: Array, force: Array, limit: float) -> tupl
     known = observed @ axes[:, keep]
     P = known @ known.T
     return P, int(np.count_nonzero(keep)), P @ force
+
+
+def _below(S: Array, limit: float) -> bool:
+    """Whether every eigenvalue of a symmetric (3, 3) S is under ``limit``: whether
+    limit I - S is positive definite, by its leading minors (Sylvester's criterion; in plain
+    floats, a fraction of an eigendecomposition's cost)."""
+    (a, b, c), (_, d, e), (_, _, f) = (-S).tolist()
+    a, d, f = a + limit, d + limit, f + limit
+    return a > 0 and a * d - b * b > 0 and a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d) > 0
 
 
 def _eigh(S: Array) -> tuple[Array, Array]:
