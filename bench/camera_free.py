@@ -65,6 +65,9 @@ SINGULAR_AMPLITUDE = 0.1  # [rad] their motion, small enough to stay near the si
 # 8-57 % of force error at these s_min whatever the estimator: the force test observes at 500.
 SINGULAR_GAIN = 500.0  # [1/s]
 SINGULAR_STD_FLOOR = 0.005  # [Nm] the residual std the estimator is told, at least
+# [rad] the singular cases' motion stays this far inside the joint limits: at a limit MuJoCo's
+# constraint torque (13-790 Nm on the Panda) enters tau and the residual, no push of the test
+LIMIT_MARGIN = 0.05
 
 
 class LinkForce(PointForce):
@@ -240,12 +243,17 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
 
 
 def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tuple[Array, Array, Array]:
-    """A motion centre with joints 2, 4, 6 nearly straight and a surface point of ``link``
-    whose J^T has a smallest singular value under SINGULAR_S_MIN at the motion's start."""
+    """A motion centre with joints 2, 4, 6 nearly straight (within 0.3 rad, as far as their
+    limits allow the motion) and a surface point of ``link`` whose J^T has a smallest singular
+    value under SINGULAR_S_MIN at the motion's start."""
     trajectory = None
+    reach = SINGULAR_AMPLITUDE + LIMIT_MARGIN
+    low, high = np.maximum(robot.lower[1::2] + reach, -0.3), np.minimum(robot.upper[1::2] - reach, 0.3)
+    if np.any(low > high):
+        raise RuntimeError(f"joints 2, 4, 6 of {robot.name} cannot move about straight within their limits")
     for _ in range(5000):
         q0 = rng.uniform(np.maximum(robot.lower + 0.3, -2.0), np.minimum(robot.upper - 0.3, 2.0))
-        q0[1::2] = rng.uniform(-0.3, 0.3, len(q0[1::2]))
+        q0[1::2] = rng.uniform(low, high)
         _, point, _, force = _case(robot, link, rng, True, q0, SINGULAR_AMPLITUDE, reach=False)
         trajectory = _trajectory(robot, q0, True, SINGULAR_AMPLITUDE)
         local = robot.update(trajectory(0.0)[0], np.zeros(robot.n)).to_local(link, point)
@@ -263,11 +271,12 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
     """The moving arm pushed on links 4-6 at known points, near a singular configuration:
     noise-aware vs damped estimates, RMS error over the ticks with 0.9 mm <= s_min < 5 mm
     (the range of the issue) in % of |F|; also with MuJoCo's exact external torque in place
-    of the residual (what the estimator alone does)."""
+    of the residual, told the floor's noise (what the estimator alone does). A case whose arm
+    came within LIMIT_MARGIN / 2 of a joint limit is left out and counted."""
     true_model = _model(robot_name)
     methods = ("map", "damped", "map_exact_torque")
     errors: dict[str, list[float]] = {m: [] for m in methods}
-    s_min, est_times = [], []
+    s_min, est_times, at_limit = [], [], 0
     for seed in seeds:
         for link in [i for i in (4, 5, 6) if i <= true_model.n]:
             model = true_model.perturbed(seed) if noise else true_model
@@ -276,6 +285,10 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
             except RuntimeError:
                 continue  # this arm has no such configuration
             rec = _simulate(true_model, q0, link, point, force, True, noise, duration, seed, SINGULAR_AMPLITUDE)
+            q = rec.array("q")
+            if np.any(q < true_model.lower + LIMIT_MARGIN / 2) or np.any(q > true_model.upper - LIMIT_MARGIN / 2):
+                at_limit += 1  # the tracking left the planned motion: a limit's torque would be in r
+                continue
             t, r, states, detector = _observe(rec, model, SINGULAR_GAIN)
             std = max(float(np.sqrt(np.mean(detector.noise_std**2))), SINGULAR_STD_FLOOR)
             local = states[0].to_local(link, point)
@@ -292,16 +305,19 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
             for method in methods:
                 sq = []
                 for k, c in zip(idx[near], np.array(contacts, dtype=object)[near]):
-                    residual = exact[k] if method == "map_exact_torque" else r[k] - detector.bias
+                    exact_torque = method == "map_exact_torque"  # told the floor: it has no noise
+                    residual = exact[k] if exact_torque else r[k] - detector.bias
                     t0 = time.perf_counter()
-                    est = estimate_forces(states[k], residual, [c], residual_std=std,
+                    est = estimate_forces(states[k], residual, [c],
+                                          residual_std=SINGULAR_STD_FLOOR if exact_torque else std,
                                           method="damped" if method == "damped" else "map")
                     if method == "map":
                         est_times.append(time.perf_counter() - t0)
                     sq.append(float(np.sum((est.forces[0] - truth[k]) ** 2)))
                 errors[method].append(float(np.sqrt(np.mean(sq)) / np.linalg.norm(force) * 100))
     return {"rms_error_pct_" + k: v for k, v in errors.items()} | {
-        "s_min_mm": [float(1e3 * np.min(s_min)), float(1e3 * np.median(s_min))] if s_min else [], "times": est_times}
+        "s_min_mm": [float(1e3 * np.min(s_min)), float(1e3 * np.median(s_min))] if s_min else [],
+        "left_at_a_limit": at_limit, "times": est_times}
 
 
 def _host(seconds: float, count: int) -> dict[str, list[float]]:
@@ -405,6 +421,7 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                      f"RMS error map {np.mean(m):.2f} % (max {np.max(m):.2f}) | damped {np.mean(d):.2f} % "
                      f"(max {np.max(d):.2f}) | map from the exact torque {np.mean(x):.2f} % (max {np.max(x):.2f});"
                      f" s_min min/median {f['s_min_mm'][0]:.2f}/{f['s_min_mm'][1]:.2f} mm;"
+                     f" {len(m)} cases ({f['left_at_a_limit']} left out at a joint limit);"
                      f" estimate {1e6 * np.median(f['times']):.0f} us median, "
                      f"{1e6 * np.percentile(f['times'], 99):.0f} us p99")
     return "\n".join(lines)

@@ -363,3 +363,17 @@ def test_an_unpinned_contact_is_reported_at_the_centre_of_what_fits() -> None:
     cases = [camera_free.run_case("lwr4", 4, 400 + j, True, True, cache, 1.2) for j in range(8)]
     assert all(c["detected"] and c["within_spread"] for c in cases)
     assert np.median([c["error"] for c in cases]) < 0.02
+
+
+@pytest.mark.slow
+def test_the_near_singular_force_cases_move_inside_the_joint_limits() -> None:
+    """The Panda cannot straighten joints 4 and 6 (limits -0.07 and -0.0175 rad): the bench's
+    near-singular pushes move within the limits, so MuJoCo's external torque is the push
+    alone, and the force estimated from it at the known point is right to the sample
+    period's averaging (a limit's constraint torque once made it 96 % off)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import camera_free
+
+    forces = camera_free.force_near_singular("panda", [1], False, 1.2)
+    assert forces["left_at_a_limit"] == 0 and len(forces["rms_error_pct_map_exact_torque"]) >= 2
+    assert max(forces["rms_error_pct_map_exact_torque"]) < 3.0
