@@ -399,7 +399,8 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
     lines.append(f"localizer update, every call: median {t[0]:.0f} us, p99 {t[1]:.0f} us, max {t[2]:.0f} us;"
                  f" calls adding a tick: median {table['time_evidence_tick_us'][0]:.0f} us, "
                  f"p99 {table['time_evidence_tick_us'][1]:.0f} us; a contact's first call: "
-                 f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} units a call")
+                 f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} candidates"
+                 " scored in a call")
     c = table["cpu_update_us"]
     lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
                  f"max {c[2]:.0f} us; a contact's first call: median {table['cpu_first_call_us'][0]:.0f} us, "
