@@ -267,12 +267,15 @@ def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tu
     raise RuntimeError(f"no near-singular configuration found for link {link}")
 
 
-def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration: float) -> dict[str, Any]:
+def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration: float,
+                        force_scale: float = 50.0) -> dict[str, Any]:
     """The moving arm pushed on links 4-6 at known points, near a singular configuration:
     noise-aware vs damped estimates, RMS error over the ticks with 0.9 mm <= s_min < 5 mm
     (the range of the issue) in % of |F|; also with MuJoCo's exact external torque in place
     of the residual, told the floor's noise (what the estimator alone does). A case whose arm
-    came within LIMIT_MARGIN / 2 of a joint limit is left out and counted."""
+    came within LIMIT_MARGIN / 2 of a joint limit is left out and counted. ``force_scale``:
+    the noise-aware estimate's prior std of each force component [N] (the library's default;
+    the pushes' components are about 19 N RMS)."""
     true_model = _model(robot_name)
     methods = ("map", "damped", "map_exact_torque")
     errors: dict[str, list[float]] = {m: [] for m in methods}
@@ -310,14 +313,15 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
                     t0 = time.perf_counter()
                     est = estimate_forces(states[k], residual, [c],
                                           residual_std=SINGULAR_STD_FLOOR if exact_torque else std,
-                                          method="damped" if method == "damped" else "map")
+                                          method="damped" if method == "damped" else "map",
+                                          force_scale=force_scale)
                     if method == "map":
                         est_times.append(time.perf_counter() - t0)
                     sq.append(float(np.sum((est.forces[0] - truth[k]) ** 2)))
                 errors[method].append(float(np.sqrt(np.mean(sq)) / np.linalg.norm(force) * 100))
     return {"rms_error_pct_" + k: v for k, v in errors.items()} | {
         "s_min_mm": [float(1e3 * np.min(s_min)), float(1e3 * np.median(s_min))] if s_min else [],
-        "left_at_a_limit": at_limit, "times": est_times}
+        "left_at_a_limit": at_limit, "force_scale": force_scale, "times": est_times}
 
 
 def _host(seconds: float, count: int) -> dict[str, list[float]]:
@@ -419,7 +423,8 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
             continue
         m, d, x = (f[f"rms_error_pct_{k}"] for k in ("map", "damped", "map_exact_torque"))
         lines.append(f"force at a known point, moving arm near singular (0.9 <= s_min < 5 mm), links 4-6, {noise}: "
-                     f"RMS error map {np.mean(m):.2f} % (max {np.max(m):.2f}) | damped {np.mean(d):.2f} % "
+                     f"RMS error map (force scale {f['force_scale']:g} N) {np.mean(m):.2f} % (max {np.max(m):.2f})"
+                     f" | damped {np.mean(d):.2f} % "
                      f"(max {np.max(d):.2f}) | map from the exact torque {np.mean(x):.2f} % (max {np.max(x):.2f});"
                      f" s_min min/median {f['s_min_mm'][0]:.2f}/{f['s_min_mm'][1]:.2f} mm;"
                      f" {len(m)} cases ({f['left_at_a_limit']} left out at a joint limit);"
@@ -435,6 +440,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="a smoke test: one case on two links")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--force-scale", type=float, default=50.0,
+                        help="prior std [N] of each force component of the near-singular force estimates")
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
     robot = RobotModel(args.robot)
@@ -453,7 +460,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     calls = sum(len(c.get("cpu", [])) for c in cases)
     table["host_update_us"] = _host(1e-6 * table["time_update_us"][0], calls)
     seeds = [args.seed] if args.quick else [args.seed + j for j in range(max(1, count // 2))]
-    forces = {label: force_near_singular(args.robot, seeds, noise, duration)
+    forces = {label: force_near_singular(args.robot, seeds, noise, duration, args.force_scale)
               for label, noise in (("noise-free", False), ("realistic", True))}
     print(format_summary(table, forces))
     result = {"command": "python bench/camera_free.py " + " ".join(sys.argv[1:] if argv is None else argv),
