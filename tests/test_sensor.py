@@ -7,7 +7,7 @@ import pytest
 
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
-from vfsensor.sensor import VirtualForceSensor
+from vfsensor.sensor import VirtualForceSensor, _below
 from vfsensor.sim.agents import PointForce
 from vfsensor.sim.controllers import JointTracker, hold
 from vfsensor.sim.hands import Hand
@@ -381,3 +381,16 @@ def test_a_spread_that_shrinks_step_by_step_does_not_shrink_the_force_uncertaint
     stepwise, direct = covariance(spreads), covariance(spreads[-1:])
     assert np.trace(direct) > 100.0**2  # a steep place: the force moves by hundreds of N within 12 mm
     assert 0.25 < np.trace(stepwise) / np.trace(direct) < 4.0
+
+
+def test_the_force_scale_check_agrees_with_the_eigenvalues() -> None:
+    """``_below`` (leading minors of limit I - S) says whether every eigenvalue of a symmetric
+    3x3 S is under the limit as ``eigvalsh`` does, on seeded random covariances from rank 0
+    to 3 and limits on both sides of their largest eigenvalue."""
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        A = rng.normal(size=(3, int(rng.integers(0, 4)))) * 10.0 ** rng.uniform(-3, 3)
+        S = A @ A.T
+        top = float(np.linalg.eigvalsh(S)[-1])
+        for limit in (top * 0.9 + 1e-9, top * 1.1 + 1e-9, rng.uniform(0, 2 * top + 1.0)):
+            assert _below(S, limit) == bool(top < limit), (S, limit)
