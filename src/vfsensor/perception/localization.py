@@ -18,10 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import all_finite
 from vfsensor.errors import InputError
 from vfsensor.model import RobotModel
-from vfsensor.perception.surface import RobotSurface, sample_surface
+from vfsensor.perception.surface import RobotSurface, check_points, sample_surface
 
 Array = NDArray[np.float64]
 
@@ -45,20 +44,7 @@ class LocatedContact:
 
 def check_hands(hands: Any, name: str = "hands") -> Array:
     """``hands`` as a finite (k, 3) array [m]; a single (3,) point is accepted as (1, 3)."""
-    try:
-        arr = np.asarray(hands, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric (k, 3) positions [m], got {hands!r}") from exc
-    if arr.ndim == 1 and arr.shape == (3,):
-        arr = arr[None, :]
-    if arr.ndim == 1 and arr.size == 0:
-        arr = arr.reshape(0, 3)
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise InputError(f"{name} must have shape (k, 3) (k hand positions, base frame [m]), got {arr.shape}")
-    if not all_finite(arr):
-        raise InputError(f"{name} contain NaN or infinite values (rows "
-                         f"{np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}): drop untracked hands first")
-    return arr
+    return check_points(hands, name, ": drop untracked hands first")
 
 
 class ContactLocalizer:

@@ -523,7 +523,7 @@ class RobotSurface:
                 farther (by bounding spheres and boxes) are skipped; skipped points get distance inf,
                 link -1, point NaN; results below ``reach`` are exact.
         """
-        pts = _points(points)
+        pts = check_points(points, "query points")
         rotations, positions = placements if placements is not None else self.robot.link_placements(q)
         N = len(pts)
         if reach is None and 0 < N <= self.FEW and len(self._one):
@@ -761,15 +761,20 @@ def sample_surface(robot: RobotModel, spacing: float = 0.005) -> tuple[list[Arra
     return [points for points, _ in surface_samples(robot, spacing)], list(range(robot.n + 1))
 
 
-def _points(points: Any) -> Array:
-    """Query points as a checked (N, 3) float array [m] (one point may be given as (3,))."""
+def check_points(points: Any, name: str = "points", hint: str = "") -> Array:
+    """``points`` as a finite (k, 3) float array [m]; a single (3,) point is accepted as
+    (1, 3), none (``[]``) as (0, 3). ``hint``: what to do about non-finite ones."""
     try:
-        pts = np.asarray(points, dtype=float)
+        arr = np.asarray(points, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"query points must be numeric, shape (N, 3) [m], got {type(points).__name__}") from exc
-    if pts.ndim not in (1, 2) or pts.shape[-1] != 3:
-        raise InputError(f"query points must have shape (N, 3) [m], got {pts.shape}")
-    pts = pts.reshape(-1, 3)
-    if not (all_finite(pts) if len(pts) <= RobotSurface.FEW else np.isfinite(pts).all()):
-        raise InputError("query points contain NaN or infinite values")
-    return pts
+        raise InputError(f"{name} must be numeric (k, 3) positions [m], got {points!r}") from exc
+    if arr.shape == (3,):
+        arr = arr[None, :]
+    elif arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InputError(f"{name} must have shape (k, 3) (positions, base frame [m]), got {arr.shape}")
+    if not (all_finite(arr) if len(arr) <= RobotSurface.FEW else np.isfinite(arr).all()):
+        raise InputError(f"{name} contain NaN or infinite values (rows "
+                         f"{np.flatnonzero(~np.isfinite(arr).all(axis=1)).tolist()}){hint}")
+    return arr
