@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 
@@ -394,3 +396,15 @@ def test_the_force_scale_check_agrees_with_the_eigenvalues() -> None:
         top = float(np.linalg.eigvalsh(S)[-1])
         for limit in (top * 0.9 + 1e-9, top * 1.1 + 1e-9, rng.uniform(0, 2 * top + 1.0)):
             assert _below(S, limit) == bool(top < limit), (S, limit)
+
+
+def test_the_build_leaves_no_young_objects_for_a_tick_to_collect() -> None:
+    """Objects left in the young generations are traversed by the first collection that
+    comes during the ticks (measured: a gen-1 collection of a build's leftovers, 0.7 ms in
+    a tick); the build moves them to the oldest."""
+    VirtualForceSensor("lwr4", gain=100.0)  # (the first build in a process also imports)
+    gc.collect()
+    sensor = VirtualForceSensor("lwr4", gain=100.0)
+    young = len(gc.get_objects(generation=0)) + len(gc.get_objects(generation=1))
+    assert young < 20, f"{young} objects young after the build"
+    assert sensor.fallback is not None

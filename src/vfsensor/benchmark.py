@@ -28,6 +28,7 @@ its closest surface point against one primitive's (LWR) or one mesh's (Panda) di
 
 from __future__ import annotations
 
+import gc
 import subprocess
 import sys
 import tempfile
@@ -147,6 +148,7 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         measured in the same moments)."""
         times: list[float] = []
         floors: list[float] = []
+        gc.collect(1)  # the benchmark's own leftovers (its motion, its hands) old, as the sensor's are
         for start in range(0, ticks, BLOCK):
             block = range(start, min(start + BLOCK, ticks))
             for k in block:

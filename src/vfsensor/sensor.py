@@ -16,6 +16,7 @@ otherwise see the gap as a huge impulse, a false collision).
 
 from __future__ import annotations
 
+import gc
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -221,6 +222,10 @@ class VirtualForceSensor:
         self._limits_key: tuple[int, float] | None = None
         self._limits_now = self._bounds
         self.reset()
+        # the build's objects to the oldest generation now: left young, the first gen-1
+        # collection during the ticks traverses them all (measured: 0.7 ms, in a tick 3 s
+        # into a residual-located contact)
+        gc.collect(1)
 
     # -- set-up ---------------------------------------------------------------------------
     @property
