@@ -29,6 +29,7 @@ units (candidates scored at a tick) of one call; the first call's answer (error,
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -198,6 +199,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
                            "force_true": float(np.linalg.norm(force))}
     times, cpu, tick_times, first_times, units, found = [], [], [], [], [], []
     answered = False
+    gc.collect(1)  # this push's simulation and states old, as a live loop's set-up would be
     for k in range(len(t)):
         det = detector.update(t[k], r[k])
         residual = r[k] - detector.bias

@@ -17,8 +17,9 @@ dynamics, a force of 20 N applied where there is a contact):
     tick_two_contacts  two known points
 
 each with its median and 99th percentile [us] and its ratio to the floor; the residual tick's
-maximum beside that of a fixed computation of the same median length timed as often right
-after (``host_max_us``: what the host's interruptions alone add to a call). Offline: samples
+maximum beside that of a fixed computation of the same median length (sized on the first
+tenth of its ticks), timed as often in the same moments, after each block of ticks
+(``host_max_us``: what the host's interruptions alone add to a call). Offline: samples
 per second and peak memory of ``vfsensor residual`` and ``vfsensor estimate`` (one known
 contact) over a simulated-signal log of ``offline_minutes``. Perception: milliseconds per
 640x480 frame of the self-filter and human extraction on the LWR and the Panda (meshes),
@@ -141,13 +142,16 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         force = -20.0 * s.rotations[5] @ normal
         touched[k] -= s.contact_jacobian(5, s.to_world(5, local)).T @ force  # M ddq + ... = tau + J^T F
 
-    def run(sensor: Any, torques: Array, hands: Callable[[int], Any] | None = None) -> tuple[list[float], float]:
+    def run(sensor: Any, torques: Array, hands: Callable[[int], Any] | None = None,
+            host: list[float] | None = None) -> tuple[list[float], float]:
         """The ticks' times past the start, and the median of the floor timed alongside: after
         every BLOCK ticks, the floor on the same configurations (each in a loop of its own,
         as fast as it gets; the host's speed drifts, so a ratio holds only against a floor
-        measured in the same moments)."""
+        measured in the same moments). ``host``: filled with the times of a fixed computation
+        sized to the ticks' median at the end of the start, timed as often after each block."""
         times: list[float] = []
         floors: list[float] = []
+        fixed: Callable[[], None] | None = None
         gc.collect(1)  # the benchmark's own leftovers (its motion, its hands) old, as the sensor's are
         for start in range(0, ticks, BLOCK):
             block = range(start, min(start + BLOCK, ticks))
@@ -157,6 +161,10 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
                 sensor.update(t[k], q[k], torques[k], dq[k], **extra)
                 times.append(time.perf_counter() - t0)
             floors.extend(floor_tick(k) for k in block)
+            if host is not None and fixed is not None:
+                host.extend(_seconds(fixed) for _ in block)
+            elif host is not None and len(times) >= ticks // 10:
+                fixed = fixed_work(float(np.median(times[len(times) // 2:])))
         floor.extend(floors[ticks // 10:])
         return times[ticks // 10:], float(np.median(floors[ticks // 10:]))
 
@@ -179,14 +187,13 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     two.attach(3, state0.to_world(3, other))
     cases["two_contacts"] = (two, touched, None)
     cases["residual"] = (VirtualForceSensor(robot, gain=100.0), touched, None)
+    host: list[float] = []  # beside the residual-located ticks
     for name, (sensor, torques, hands) in cases.items():
-        times, case_floor = run(sensor, torques, hands)
+        times, case_floor = run(sensor, torques, hands, host if name == "residual" else None)
         median, p99 = _stats(times)
         out[f"tick_{name}_us"], out[f"tick_{name}_p99_us"] = median, p99
         out[f"tick_{name}_ratio"] = median / (1e6 * case_floor)
     out["tick_residual_max_us"] = 1e6 * max(times)
-    fixed = fixed_work(median * 1e-6)
-    host = [_seconds(fixed) for _ in times]
     out["host_median_us"], out["host_max_us"] = 1e6 * float(np.median(host)), 1e6 * max(host)
     floor_us, floor_p99 = _stats(floor)
     out = {"floor_us": floor_us, "floor_p99_us": floor_p99} | out

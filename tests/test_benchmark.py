@@ -1,0 +1,21 @@
+"""The speed benchmark's tick figures: every case timed, each beside its own floor."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vfsensor.benchmark import tick_figures
+
+
+def test_every_tick_is_timed_beside_its_floor_and_the_host_baseline_beside_the_residual_ticks() -> None:
+    fig = tick_figures(ticks=1000)
+    for name in ("no_contact", "contact", "hands", "two_contacts", "residual"):
+        median, p99, ratio = fig[f"tick_{name}_us"], fig[f"tick_{name}_p99_us"], fig[f"tick_{name}_ratio"]
+        assert 0 < median <= p99 and np.isfinite(p99), name
+        assert ratio > 1.0, name  # a tick does at least the floor's Pinocchio calls
+    assert fig["tick_residual_max_us"] >= fig["tick_residual_p99_us"]
+    # a contact located from the residual searches on every tick: several times a carried one
+    assert fig["tick_residual_us"] > 2 * fig["tick_contact_us"]
+    # the fixed computation is sized on the residual-located ticks of the same run
+    assert 0.3 < fig["host_median_us"] / fig["tick_residual_us"] < 3.0
+    assert fig["host_max_us"] >= fig["host_median_us"]
