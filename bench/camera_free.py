@@ -34,6 +34,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -180,8 +181,9 @@ def _observe(rec: Any, model: RobotModel, gain: float = GAIN) -> tuple[Array, Ar
 
 
 def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, localizer: dict,
-             duration: float) -> dict[str, Any]:
-    """One push: localization and force at the end of it, and the localizer's call times."""
+             duration: float, fixed: Callable[[], None] | None = None) -> dict[str, Any]:
+    """One push: localization and force at the end of it, and the localizer's call times;
+    with ``fixed``, the times of that computation too, run right after every call."""
     true_model = _model(robot_name)
     model = true_model.perturbed(seed) if noise else true_model
     rng = np.random.default_rng(seed)
@@ -198,6 +200,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     out: dict[str, Any] = {"link": link, "seed": seed, "moving": moving, "noise": noise,
                            "force_true": float(np.linalg.norm(force))}
     times, cpu, tick_times, first_times, units, found = [], [], [], [], [], []
+    host: dict[str, list[float]] = {"time": [], "cpu": []}
     answered = False
     gc.collect(1)  # this push's simulation and states old, as a live loop's set-up would be
     for k in range(len(t)):
@@ -218,6 +221,11 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
         times.append(dt)
         cpu.append(time.thread_time() - c0)
         units.append(loc.evaluations - before)
+        if fixed is not None:  # the host's share, in the same moments
+            t0, c0 = time.perf_counter(), time.thread_time()
+            fixed()
+            host["time"].append(time.perf_counter() - t0)
+            host["cpu"].append(time.thread_time() - c0)
         if adds:
             tick_times.append(dt)
         if first:  # the contact's first call: a provisional answer, the search goes on
@@ -241,7 +249,8 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
                   "force_error": float(np.linalg.norm(best.force - truth_force) / np.linalg.norm(truth_force)),
                   "sum_force_error": float(np.linalg.norm(total - truth_force) / np.linalg.norm(truth_force)),
                   "within_spread": bool(error <= best.spread + loc.fine_spacing),
-                  "times": times, "cpu": cpu, "tick_times": tick_times, "first_times": first_times, "units": max(units)}
+                  "times": times, "cpu": cpu, "tick_times": tick_times, "first_times": first_times, "units": max(units),
+                  "host": host}
 
 
 def _singular_case(robot: RobotModel, link: int, rng: np.random.Generator) -> tuple[Array, Array, Array]:
@@ -275,20 +284,22 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
     noise-aware vs damped estimates, RMS error over the ticks with 0.9 mm <= s_min < 5 mm
     (the range of the issue) in % of |F|; also with MuJoCo's exact external torque in place
     of the residual, told the floor's noise (what the estimator alone does). A case whose arm
-    came within LIMIT_MARGIN / 2 of a joint limit is left out and counted. ``force_scale``:
+    came within LIMIT_MARGIN / 2 of a joint limit is left out and counted, and so are the
+    cases with no tick in that range and the links with no such configuration. ``force_scale``:
     the noise-aware estimate's prior std of each force component [N] (the library's default;
     the pushes' components are about 19 N RMS)."""
     true_model = _model(robot_name)
     methods = ("map", "damped", "map_exact_torque")
     errors: dict[str, list[float]] = {m: [] for m in methods}
-    s_min, est_times, at_limit = [], [], 0
+    s_min, est_times, at_limit, outside, impossible = [], [], 0, 0, 0
     for seed in seeds:
         for link in [i for i in (4, 5, 6) if i <= true_model.n]:
             model = true_model.perturbed(seed) if noise else true_model
             try:
                 q0, point, force = _singular_case(true_model, link, np.random.default_rng(1000 + seed + 10 * link))
             except RuntimeError:
-                continue  # this arm has no such configuration
+                impossible += 1  # this arm has no such configuration
+                continue
             rec = _simulate(true_model, q0, link, point, force, True, noise, duration, seed, SINGULAR_AMPLITUDE)
             q = rec.array("q")
             if np.any(q < true_model.lower + LIMIT_MARGIN / 2) or np.any(q > true_model.upper - LIMIT_MARGIN / 2):
@@ -306,6 +317,7 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
             s_min += s.tolist()
             near = (s >= 0.0009) & (s < 0.005)
             if not np.any(near):
+                outside += 1
                 continue
             for method in methods:
                 sq = []
@@ -323,21 +335,17 @@ def force_near_singular(robot_name: str, seeds: list[int], noise: bool, duration
                 errors[method].append(float(np.sqrt(np.mean(sq)) / np.linalg.norm(force) * 100))
     return {"rms_error_pct_" + k: v for k, v in errors.items()} | {
         "s_min_mm": [float(1e3 * np.min(s_min)), float(1e3 * np.median(s_min))] if s_min else [],
-        "left_at_a_limit": at_limit, "force_scale": force_scale, "times": est_times}
+        "left_at_a_limit": at_limit, "left_outside_the_range": outside, "left_no_configuration": impossible,
+        "force_scale": force_scale, "times": est_times}
 
 
-def _host(seconds: float, count: int) -> dict[str, list[float]]:
+def _host(cases: list[dict[str, Any]]) -> dict[str, list[float]]:
     """Wall and CPU time [us] (median, p99, max) of a computation that always does the same
-    work, of ``seconds`` [s], timed ``count`` times (as often as the localizer was called):
-    its maximum is what the host alone adds to a call of that length."""
-    work, wall, cpu = fixed_work(seconds), [], []
-    for _ in range(count):
-        t0, c0 = time.perf_counter(), time.thread_time()
-        work()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
+    work, about the median call's length, run right after every call (all pushes but the
+    first, on which it is sized): its maximum is what the host alone adds to a call of that
+    length in the same moments."""
     return {k: [1e6 * float(np.median(v)), 1e6 * float(np.percentile(v, 99)), 1e6 * float(np.max(v))]
-            for k, v in (("time", wall), ("cpu", cpu))}
+            for k in ("time", "cpu") for v in [[x for c in cases for x in c.get("host", {}).get(k, [])]]}
 
 
 def _stats(values: list[float]) -> list[float]:
@@ -371,7 +379,8 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     cpu = [t for c in cases for t in c.get("cpu", [])]
     table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99)),
                                1e6 * float(np.max(times))]
-    # the thread's CPU time: what the calls cost, without the waits a loaded host adds
+    # the thread's CPU time: without the waits for the machine's other threads (the
+    # hypervisor's pauses of the virtual CPU still count: the guest does not see them)
     table["cpu_update_us"] = [1e6 * float(np.median(cpu)), 1e6 * float(np.percentile(cpu, 99)),
                               1e6 * float(np.max(cpu))]
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
@@ -408,13 +417,14 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                  f"median {f1[0]:.0f} us, max {f1[1]:.0f} us; at most {table['units_per_call_max']} candidates"
                  " scored in a call")
     c = table["cpu_update_us"]
-    lines.append(f"  CPU time per call (without the host's waits): median {c[0]:.0f} us, p99 {c[1]:.0f} us, "
-                 f"max {c[2]:.0f} us; a contact's first call: median {table['cpu_first_call_us'][0]:.0f} us, "
-                 f"max {table['cpu_first_call_us'][1]:.0f} us")
+    lines.append(f"  CPU time per call (the thread's; a hypervisor's pauses still count): median {c[0]:.0f} us, "
+                 f"p99 {c[1]:.0f} us, max {c[2]:.0f} us; a contact's first call: "
+                 f"median {table['cpu_first_call_us'][0]:.0f} us, max {table['cpu_first_call_us'][1]:.0f} us")
     if "host_update_us" in table:
         h = table["host_update_us"]
-        lines.append(f"  a fixed computation of the median call's length, timed as often: median {h['time'][0]:.0f} us,"
-                     f" p99 {h['time'][1]:.0f} us, max {h['time'][2]:.0f} us (CPU max {h['cpu'][2]:.0f} us)")
+        lines.append(f"  a fixed computation of the median call's length, run after every call: "
+                     f"median {h['time'][0]:.0f} us, p99 {h['time'][1]:.0f} us, max {h['time'][2]:.0f} us "
+                     f"(CPU max {h['cpu'][2]:.0f} us)")
     fc = table["first_call"]
     if fc["error_mm"] is not None:
         lines.append(f"first call: answered in {100 * fc['answered']:.0f} % of contacts, error median "
@@ -429,7 +439,9 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                      f" | damped {np.mean(d):.2f} % "
                      f"(max {np.max(d):.2f}) | map from the exact torque {np.mean(x):.2f} % (max {np.max(x):.2f});"
                      f" s_min min/median {f['s_min_mm'][0]:.2f}/{f['s_min_mm'][1]:.2f} mm;"
-                     f" {len(m)} cases ({f['left_at_a_limit']} left out at a joint limit);"
+                     f" {len(m)} cases (left out: {f['left_at_a_limit']} at a joint limit,"
+                     f" {f['left_outside_the_range']} with no tick in that s_min range,"
+                     f" {f['left_no_configuration']} links with no such configuration);"
                      f" estimate {1e6 * np.median(f['times']):.0f} us median, "
                      f"{1e6 * np.percentile(f['times'], 99):.0f} us p99")
     return "\n".join(lines)
@@ -452,15 +464,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     count = 1 if args.quick else args.cases
     cache: dict = {}
     cases = []
+    fixed: Callable[[], None] | None = None
     for noise in (False, True):
         for moving in (False, True):
             for link in links:
                 for j in range(count):
                     seed = args.seed + 100 * link + j
-                    cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration))
+                    cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration, fixed))
+                    if fixed is None and cases[-1].get("times"):
+                        fixed = fixed_work(float(np.median(cases[-1]["times"])))
     table = summarize(cases)
-    calls = sum(len(c.get("cpu", [])) for c in cases)
-    table["host_update_us"] = _host(1e-6 * table["time_update_us"][0], calls)
+    if any(c.get("host", {}).get("time") for c in cases):
+        table["host_update_us"] = _host(cases)
     seeds = [args.seed] if args.quick else [args.seed + j for j in range(max(1, count // 2))]
     forces = {label: force_near_singular(args.robot, seeds, noise, duration, args.force_scale)
               for label, noise in (("noise-free", False), ("realistic", True))}
@@ -469,7 +484,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               "load_average_1min": [load, os.getloadavg()[0]],  # at the start and the end: timings move with it
               "table": table,
               "forces": {k: {kk: vv for kk, vv in v.items() if kk != "times"} for k, v in forces.items()},
-              "cases": [{k: v for k, v in c.items() if k not in ("times", "cpu", "tick_times", "first_times")}
+              "cases": [{k: v for k, v in c.items() if k not in ("times", "cpu", "tick_times", "first_times", "host")}
                         for c in cases]}
     if args.json is not None:  # one entry per arm: the file keeps the other arms' runs
         store = json.loads(args.json.read_text()) if args.json.exists() else {}

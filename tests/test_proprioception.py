@@ -377,3 +377,6 @@ def test_the_near_singular_force_cases_move_inside_the_joint_limits() -> None:
     forces = camera_free.force_near_singular("panda", [1], False, 1.2)
     assert forces["left_at_a_limit"] == 0 and len(forces["rms_error_pct_map_exact_torque"]) >= 2
     assert max(forces["rms_error_pct_map_exact_torque"]) < 3.0
+    # every one of the three links tried is a case or counted as left out
+    left = forces["left_at_a_limit"] + forces["left_outside_the_range"] + forces["left_no_configuration"]
+    assert len(forces["rms_error_pct_map"]) + left == 3
