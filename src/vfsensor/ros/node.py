@@ -10,6 +10,7 @@ the bag path runs and the offline tests cover. This module is the only one impor
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 from typing import Any
@@ -94,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     node.create_subscription(JointState, args.joint_states, on_joint_state, 100)
     node.get_logger().info(f"vfsensor: {sensor.robot.name}, joints {', '.join(sensor.robot.joint_names)} "
                            f"from {args.joint_states}")
+    # what is built is built: Python's full collections during the spin skip it (with a sensor
+    # built, a full collection traverses it in 10-14 ms, ten control cycles)
+    gc.freeze()
     try:
         rclpy.spin(node)
     except KeyboardInterrupt:
