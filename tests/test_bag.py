@@ -12,7 +12,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from scipy.spatial.transform import Rotation
 
-from vfsensor.errors import LogFormatError
+from vfsensor.errors import LogFormatError, OutputError
 from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, read_bag, rosbags_factory, write_joint_states
 from vfsensor.io.log import Log, read_log
 from vfsensor.io.table import read_table, write_table
@@ -267,6 +267,40 @@ def test_result_bag_is_atomic(tmp_path: Path, lwr4: RobotModel, csv_log: Log) ->
             writer.write(sensor.update(log.t[i], log.q[i], log.tau[i], None))
     assert len(read_back(out)["/vfsensor/residual"]) == 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_result_bag_replaces_only_a_bag_or_an_empty_folder(tmp_path: Path, lwr4: RobotModel,
+                                                              csv_log: Log) -> None:
+    """A bag folder is written by replacing what is at its path: a file, or a folder holding
+    anything but a bag, is refused and left as it was."""
+    sensor = VirtualForceSensor(lwr4)
+    notes = tmp_path / "notes"
+    notes.write_text("mine")
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "a.py").write_text("x = 1")
+    for path in (notes, project):
+        with pytest.raises(OutputError, match="not a ROS 2 bag folder"), BagWriter(path, lwr4) as writer:
+            writer.write(sensor.update(csv_log.t[0], csv_log.q[0], csv_log.tau[0], None))
+    assert notes.read_text() == "mine" and [p.name for p in project.iterdir()] == ["a.py"]
+    for path in (tmp_path / "empty", tmp_path / "empty"):  # an empty folder, then the bag written there
+        path.mkdir(exist_ok=True)
+        with BagWriter(path, lwr4) as writer:
+            writer.write(sensor.update(csv_log.t[1], csv_log.q[1], csv_log.tau[1], None))
+        assert len(read_back(path)["/vfsensor/residual"]) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "notes", "project"]  # no temporary left
+
+
+def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_log: Log) -> None:
+    from vfsensor.cli import main
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    write_table(logs / "run.csv", csv_log.columns())
+    before = (logs / "run.csv").read_bytes()
+    for out in (logs, tmp_path):
+        assert main(["residual", str(logs / "run.csv"), "--out", str(out)]) == 1
+    assert [p.name for p in logs.iterdir()] == ["run.csv"] and (logs / "run.csv").read_bytes() == before
 
 
 def test_csv_written_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -> None:

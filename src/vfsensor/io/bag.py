@@ -36,7 +36,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from vfsensor.errors import InputError, LogFormatError
+from vfsensor.errors import InputError, LogFormatError, OutputError
 from vfsensor.io.log import Log, check_time
 from vfsensor.model import RobotModel
 from vfsensor.ros.adapter import (
@@ -301,14 +301,15 @@ class BagWriter:
     output, and a previous bag at ``path`` intact until the new one is complete.
 
     Args:
-        path: the bag folder to write (replaced when it exists).
+        path: the bag folder to write (replacing a previous bag or an empty folder; any
+            other file or folder there is refused).
         robot: the sensor's robot.
         urdf_text: the URDF for ``/robot_description`` (default: the robot's file).
         kwargs: ``tf_rate`` [Hz], ``force_scale`` [m/N] (see ``OutputMessages``).
     """
 
     def __init__(self, path: str | Path, robot: RobotModel, urdf_text: str | None = None, **kwargs: Any) -> None:
-        self.path = Path(path)
+        self.path = Path(path).resolve()  # (a name to write under even for ".")
         self.robot = robot
         self.outputs = OutputMessages(robot, rosbags_factory(), urdf_text, **kwargs)
         self._tmp: Path | None = None
@@ -327,7 +328,11 @@ class BagWriter:
             self.abort()
 
     def open(self) -> None:
-        """Start writing (into a temporary folder beside ``path``)."""
+        """Start writing (into a temporary folder beside ``path``); OutputError if ``path`` is
+        there and is neither an empty folder nor a ROS 2 bag (replaced, it would be lost)."""
+        if not _replaceable(self.path):
+            raise OutputError(f"output {self.path} exists and is not a ROS 2 bag folder (only a bag or an "
+                              "empty folder is replaced): choose another output path, or a .csv or .parquet file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
         self._writer = Writer(self._tmp / self.path.name, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -371,3 +376,15 @@ class BagWriter:
         if self._tmp is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
+
+
+def _replaceable(path: Path) -> bool:
+    """Whether a new bag may replace what is at ``path``: nothing, an empty folder, or a bag
+    folder (its metadata.yaml and storage files, nothing else)."""
+    if not path.exists():
+        return True
+    if not path.is_dir():
+        return False
+    entries = list(path.iterdir())
+    return not entries or ((path / "metadata.yaml").is_file() and all(
+        e.is_file() and (e.name == "metadata.yaml" or e.suffix in (".mcap", ".db3")) for e in entries))

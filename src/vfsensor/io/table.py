@@ -522,7 +522,8 @@ def _mode(path: Path) -> int:
 
 
 def refuse_overwriting_inputs(path: str | Path, inputs: Sequence[str | Path]) -> None:
-    """OutputError if the output ``path`` is one of ``inputs`` or inside an input folder."""
+    """OutputError if the output ``path`` is one of ``inputs``, inside an input folder, or a
+    folder holding an input (a bag folder replaces what is at its path)."""
     out = Path(path).resolve()
     for given in inputs:
         inp = Path(given).resolve()
@@ -531,6 +532,8 @@ def refuse_overwriting_inputs(path: str | Path, inputs: Sequence[str | Path]) ->
             raise OutputError(f"output {path} is the input {given}: choose another output path")
         if inp.is_dir() and out.is_relative_to(inp):
             raise OutputError(f"output {path} is inside the input folder {given}: choose another output path")
+        if inp.is_relative_to(out):
+            raise OutputError(f"output {path} holds the input {given}: choose another output path")
 
 
 def write_table(path: str | Path, columns: Mapping[str, ArrayLike], inputs: Sequence[str | Path] = ()) -> None:
