@@ -109,6 +109,20 @@ def test_simulate_writes_a_recording_that_localize_reads(tmp_path: Path) -> None
     assert np.median(error) < 0.01
 
 
+@pytest.mark.parametrize(("argv", "said"), [
+    (["residual", "log.csv"], "required: --out"),
+    (["estimate", "log.csv", "--out", "x.csv", "--method", "foo"], "invalid choice: 'foo'"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    (["estimate", "log.csv", "--out", "x.csv", "--contact", "-1:0,0,0"], "--option=VALUE"),
+])
+def test_usage_errors_get_one_line_and_status_2(argv: list[str], said: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and said in err and "--help" in err
+
+
 @pytest.mark.parametrize("argv", [
     ["simulate", "push-link4", "--duration", "-1"],
     ["simulate", "push-link4", "--duration", "nan"],

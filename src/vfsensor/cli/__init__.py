@@ -8,16 +8,26 @@ import importlib
 import os
 import sys
 import warnings
-from typing import Any
+from typing import Any, NoReturn
 
 from vfsensor.errors import VfsensorError, VfsensorWarning
 
 COMMANDS = ["simulate", "residual", "estimate", "validate", "localize", "demo", "bench", "robots", "plot", "config"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose usage errors are one line too (exit status 2, as argparse's)."""
+
+    def error(self, message: str) -> NoReturn:
+        if message.endswith("expected one argument"):  # a value such as -1:0,0,0 reads as an option
+            message += " (a value that starts with '-' goes as --option=VALUE)"
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser with every subcommand, or with the command ``only`` alone."""
-    parser = argparse.ArgumentParser(prog="vfsensor", description=(
+    parser = _Parser(prog="vfsensor", description=(
         "A virtual force sensor: contact detection, location and force from a robot's "
         "joint signals and an optional depth camera."),
         epilog="Every command also takes --config FILE.toml: options from a file (vfsensor config --print-defaults).")
