@@ -96,6 +96,10 @@ def test_bad_models_and_states(tmp_path, lwr4: RobotModel) -> None:
     broken.write_text("<robot name='x'><link name='a'></robot>")
     with pytest.raises(ModelError, match="cannot load URDF"):
         RobotModel(broken)
+    binary = tmp_path / "binary.urdf"
+    binary.write_bytes(bytes(np.random.default_rng(0).integers(128, 256, 300, dtype=np.uint8)))
+    with pytest.raises(ModelError, match="not text"):
+        RobotModel(binary)
     with pytest.raises(InputError, match=r"shape \(7,\)"):
         lwr4.update(np.zeros(6), np.zeros(7))
     with pytest.raises(InputError, match="NaN"):

@@ -115,3 +115,18 @@ def test_plot_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["plot", str(tmp_path / "bad.csv")]) == 1
     err = capsys.readouterr().err
     assert "needs columns t and r1..rn" in err and len(err.strip().splitlines()) == 1
+    garbage = bytes(np.random.default_rng(0).integers(128, 256, 3000, dtype=np.uint8))
+    for name, said in (("g.csv", "not a CSV result"), ("g.parquet", "not a Parquet result")):
+        (tmp_path / name).write_bytes(garbage)
+        assert main(["plot", str(tmp_path / name)]) == 1
+        err = capsys.readouterr().err
+        assert said in err and len(err.strip().splitlines()) == 1
+    for out, said in (("fig.xyz", "must end in one of"), ("bad.csv", "must end in one of")):
+        assert main(["plot", str(tmp_path / "bad.csv"), "--out", str(tmp_path / out)]) == 1
+        err = capsys.readouterr().err
+        assert said in err and len(err.strip().splitlines()) == 1
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    assert main(["plot", str(bag), "--out", str(bag / "fig.png")]) == 1
+    assert "inside the input folder" in capsys.readouterr().err
+    assert (tmp_path / "bad.csv").read_text() == "a,b\n1,2\n"

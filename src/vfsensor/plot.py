@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor.errors import LogFormatError
+from vfsensor.errors import LogFormatError, OutputError
+from vfsensor.io.table import refuse_overwriting_inputs
 
 Array = NDArray[np.float64]
 KIND_COLORS = {"intentional": "#2ca02c", "collision": "#d62728"}
@@ -53,7 +54,10 @@ def read_result(path: str | Path) -> Result:
             import pyarrow.parquet as pq
         except ImportError as exc:
             raise LogFormatError(f"{path}: reading Parquet needs pyarrow (pip install pyarrow)") from exc
-        table = pq.read_table(path)
+        try:
+            table = pq.read_table(path)
+        except (OSError, ValueError) as exc:  # (pyarrow's errors derive from these)
+            raise LogFormatError(f"{path}: not a Parquet result ({exc})") from None
         return _from_columns({c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names},
                              str(path))
     return _read_bag(path)
@@ -64,9 +68,11 @@ def _read_csv(path: Path) -> dict[str, Any]:
         reader = csv.reader(fh)
         try:
             header = [h.strip() for h in next(reader)]
+            rows = [r for r in reader if r]
         except StopIteration:
             raise LogFormatError(f"{path}: empty file, expected a CSV header line") from None
-        rows = [r for r in reader if r]
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise LogFormatError(f"{path}: not a CSV result ({exc})") from None
     if not rows:
         raise LogFormatError(f"{path}: no data rows")
     columns = list(zip(*rows))
@@ -229,6 +235,12 @@ def save_plot(result_path: str | Path, out: str | Path | None = None, title: str
         if result_path.is_dir() else result_path.with_suffix(".png")
     if scene is not None and not result_path.exists():
         raise LogFormatError(f"result not found: {result_path}")
+    import matplotlib.figure
+
+    kinds = matplotlib.figure.Figure().canvas.get_supported_filetypes()
+    if out.suffix[1:].lower() not in kinds:
+        raise OutputError(f"figure {out} must end in one of {', '.join('.' + k for k in sorted(kinds))}")
+    refuse_overwriting_inputs(out, [result_path])
     fig = plot_scene(result_path, scene) if scene is not None else plot_result(read_result(result_path),
                                                                               title or result_path.name)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -63,7 +63,10 @@ def read_text(path: Path) -> str:
             return str(XacroDoc.from_file(str(path)).to_urdf_string())
         except Exception as exc:  # xacrodoc raises many kinds
             raise ModelError(f"cannot expand xacro file {path}: {exc}") from exc
-    return path.read_text()
+    try:
+        return path.read_text()
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"cannot load URDF {path}: not text ({exc.reason} at byte {exc.start})") from None
 
 
 def parse(path: Path, package_dirs: Iterable[str | Path] = ()) -> tuple[ET.Element, list[str]]:
