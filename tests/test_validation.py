@@ -52,7 +52,13 @@ def test_table1_reduced_estimates_are_exact_and_full_wrench_on_link4_is_not(resu
         assert row["fz_true"] == pytest.approx(-row["mass"] * G, rel=1e-9)
         assert dev(row["fz_reduced"], -row["mass"] * G) < 0.005
     assert dev(rows[7]["fz_full"], -1.93 * G) < 0.005  # 7 residuals > 6 unknowns
-    assert dev(rows[4]["fz_full"], -1.93 * G) > 0.5  # the paper: -4.46 N, 76 % off
+    # link 4: 4 residuals for 6 unknowns, the minimum-norm wrench's F_z (the paper: -4.46 N,
+    # 76 % off), here from the true wrench and the Jacobian at the configuration
+    A = stacked_jacobian_t(RobotModel("lwr4").update(PAPER_Q, np.zeros(7)), [ContactPoint(4, POINT_LINK4)],
+                           full_wrench=True)
+    fz_min_norm = (np.linalg.pinv(A) @ A @ [0.0, 0.0, rows[4]["fz_true"], 0.0, 0.0, 0.0])[2]
+    assert -6.0 < fz_min_norm < -3.0
+    assert rows[4]["fz_full"] == pytest.approx(fz_min_norm, rel=0.01)
 
 
 def test_full_wrench_on_link4_fails_for_the_structural_reason(lwr4: RobotModel) -> None:

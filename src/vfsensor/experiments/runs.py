@@ -81,9 +81,13 @@ def run_sensor(rec: Recording, model: RobotModel, contacts: Sequence[tuple[int, 
         return list(run_log(sensor, signals(rec), tare=tare))
 
 
-def mean_force(estimates: Sequence[Estimate], start: float, end: float) -> Array:
-    """Per-contact force (k, 3) [N] averaged over the time window [start, end) [s]."""
+def mean_force(estimates: Sequence[Estimate], start: float, end: float, raw: bool = False) -> Array:
+    """Per-contact force (k, 3) [N] averaged over the time window [start, end) [s]: each
+    contact's reported force (its observed directions only), or with ``raw`` the
+    pseudoinverse's estimate itself (what the paper's tables give, unobserved parts included)."""
     inside = [e for e in estimates if start - 1e-9 <= e.t < end - 1e-9]
     if not inside:
         raise InputError(f"no samples in the window {start}..{end} s")
+    if raw:
+        return np.mean([e.forces.forces for e in inside if e.forces is not None], axis=0)
     return np.mean([[c.force for c in e.contacts] for e in inside], axis=0)

@@ -65,7 +65,9 @@ def table1(noise: str = "none", seed: int = 0, duration: float = 4.0, progress: 
                         sensor, progress)
         last = (duration - 1.0, duration)
         reduced = mean_force(run_sensor(rec, model, [(link, point)], tare=tare), *last)
-        full = mean_force(run_sensor(rec, model, [(link, point)], tare=tare, full_wrench=True), *last)
+        # the full wrench's F_z as the paper gives it: the minimum-norm estimate, whose
+        # unobserved part the sensor itself leaves out of the contact's force
+        full = mean_force(run_sensor(rec, model, [(link, point)], tare=tare, full_wrench=True), *last, raw=True)
         rows.append({"link": link, "mass": mass, "fz_true": float(rec.array("f1_z")[-1]),
                      "fz_reduced": float(reduced[0, 2]), "fz_full": float(full[0, 2])})
     return rows
