@@ -408,3 +408,28 @@ def test_the_build_leaves_no_young_objects_for_a_tick_to_collect() -> None:
     young = len(gc.get_objects(generation=0)) + len(gc.get_objects(generation=1))
     assert young < 20, f"{young} objects young after the build"
     assert sensor.fallback is not None
+
+
+@pytest.mark.slow
+def test_a_push_off_the_friction_cone_is_located_once_the_cone_is_wide_enough() -> None:
+    """The moving Panda pushed on link 4 by a force fixed in the base frame: as the link turns
+    the push leans up to 39 degrees off the surface's normal, outside the default cone (27
+    degrees), where no point near the truth fits and the residual is explained elsewhere.
+    With ``contact_friction=1`` (45 degrees) the point is found and its spread covers it."""
+    from vfsensor.experiments.runs import signals
+    from vfsensor.runner import run_log
+    from vfsensor.sim.scenarios import push
+
+    rec = push(3.0, robot="panda")
+    truth = np.column_stack([rec.array(f"f1_p{a}") for a in "xyz"])
+    errors = {}
+    for mu in (0.5, 1.0):
+        sensor = VirtualForceSensor("panda", gain=50.0, contact_friction=mu)
+        late = [(k, e) for k, e in enumerate(run_log(sensor, signals(rec))) if e.contacts and e.t > 1.8]
+        error = np.array([np.linalg.norm(e.contacts[0].point - truth[k]) for k, e in late])
+        covered = np.mean([err <= e.contacts[0].spread + 0.004 for err, (_, e) in zip(error, late)])
+        errors[mu] = (float(np.median(error)), float(covered))
+    assert errors[1.0][0] < 0.01 and errors[1.0][1] > 0.9
+    assert errors[0.5][0] > 0.03  # the default cone's answer: elsewhere
+    with pytest.raises(InputError, match="contact_friction"):
+        VirtualForceSensor("panda", contact_friction=-1.0)

@@ -169,6 +169,10 @@ class VirtualForceSensor:
             residual too and report how far apart the two are (``disagreement``); it also
             keeps the camera-free fallback warm for an occlusion. It adds the localizer's
             cost (under 1 ms) to those ticks.
+        contact_friction: friction coefficient mu of the contacts the residual locates: a
+            force within atan(mu) of the surface's inward normal (0.5: 27 degrees). A push
+            further off the normal fits no point near the truth and is located elsewhere, its
+            spread not covering the truth: raise it for grippy contacts (skin on rubber: 1).
     """
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera | None = None, gain: Any = 50.0,
@@ -176,7 +180,7 @@ class VirtualForceSensor:
                  residual_std: Any = None, max_distance: float = 0.07, observable_level: float = 0.5,
                  full_wrench: bool = False, max_gap: float = 0.1,
                  method: str = "map", force_scale: float = 50.0, locate: bool = True,
-                 cross_check: bool = False) -> None:
+                 cross_check: bool = False, contact_friction: float = 0.5) -> None:
         self.robot = RobotModel.load(robot)
         self.observer = MomentumObserver(self.robot, gain, friction)
         self.detector = detector or ContactDetector(self.robot.n)
@@ -207,11 +211,13 @@ class VirtualForceSensor:
         self.method, self.force_scale = method, scalar(force_scale, "force_scale [N]", 0.0, strict=True)
         self._given: list[tuple[int, Array, Array | None]] = []  # (link, point, q at which it is given)
         self.residual_std = DEFAULT_RESIDUAL_STD if residual_std is None else residual_std
+        contact_friction = scalar(contact_friction, "contact_friction (mu)", 0.0)
         if locate:  # the camera-free localizer, built now: no stall at the first contact
             from vfsensor.proprioception import ResidualLocalizer
 
             self.fallback = ResidualLocalizer(self.robot, residual_std=self._localizer_std(),
-                                              force_scale=self.force_scale, lag=1.0 / self.observer.gain)
+                                              friction=contact_friction, force_scale=self.force_scale,
+                                              lag=1.0 / self.observer.gain)
         self.max_gap = scalar(max_gap, "max_gap [s]", 0.0, strict=True)
         self.cross_check = bool(cross_check)
         self._settle = 3.0 / float(np.min(self.observer.gain))  # [s] after a restart

@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--localize", choices=("none", "residual"), default="none",
                    help="without --contact: 'residual' locates each detected contact from the residual alone and "
                         "writes c{k}_link, c{k}_x..z, c{k}_spread beside f{k}_x..z; 'none' (default) detects only")
+    p.add_argument("--contact-friction", type=float, default=0.5, metavar="MU",
+                   help="friction coefficient of the contacts --localize residual locates: a push within "
+                        "atan(MU) of the surface normal (default 0.5, 27 degrees; 1 for grippy contacts)")
     p.add_argument("--recording", metavar="DIR",
                    help="a depth recording of the same run (camera.json, frames.csv, depth files): each frame "
                         "locates the contacts at its time stamp; the residual locates them while the camera sees "
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> None:
     camera, frames = _frames(args, robot) if seeing else (None, None)
     sensor = make_sensor(args, robot, detector=detector, residual_std=std, full_wrench=args.full_wrench,
                          method=args.method, force_scale=args.force_scale, camera=camera, cross_check=seeing,
-                         locate=seeing or args.localize == "residual")
+                         locate=seeing or args.localize == "residual", contact_friction=args.contact_friction)
     for link, point in contacts:
         sensor.attach(link, point)
     # a slot per contact the sensor can report: the camera's two hands, the residual's one or two points
