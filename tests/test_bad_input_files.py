@@ -141,7 +141,9 @@ LOG_CASES: list[tuple[str, Callable[[Path, Path], Path], str]] = [
     ("missing tau", column_edit(lambda c: c.pop("tau3")), "error: need columns tau1..tau7 [Nm]; missing tau3"),
     ("no t", column_edit(lambda c: c.pop("t")), "error: missing column 't'"),
     ("partial dq", column_edit(lambda c: c.pop("dq5")), "error: dq columns must be all of dq1..dq7 or none"),
-    ("time back", column_edit(setitem("t", 50, 0.01)), "error: line 52: time stamps must increase strictly"),
+    ("time back", column_edit(setitem("t", 50, 0.01)),
+     "error: line 52: time stamps must increase strictly; t = 0.01 follows t = 0.049"),
+    ("missing q", column_edit(lambda c: c.pop("q5")), "error: no column q5 (the log has q6)"),
     ("time equal", column_edit(setitem("t", 50, 0.049)), "error: line 52: time stamps must increase strictly"),
     ("named without model", column_edit(lambda c: c.update({"q:x": c.pop("q1")})), "error: "),
     ("wrong suffix", lambda log, tmp: Path(log.read_bytes() and (tmp / "log.txt").write_bytes(log.read_bytes())

@@ -199,6 +199,9 @@ def _layout(names: list[str], robot: RobotModel | int | None, where: str, use_dq
         if n is None:
             n = numbered
         if numbered != n:
+            if f"q{numbered + 2}" in names:  # a gap in the numbering: one column is missing
+                raise LogFormatError(f"{where}: no column q{numbered + 1} (the log has q{numbered + 2}); "
+                                     f"the robot has {expects()}")
             raise LogFormatError(f"{where}: the log has {numbered} joint columns q1..q{numbered}, "
                                  f"the robot has {expects()}")
         missing = [f"tau{j + 1}" for j in range(n) if f"tau{j + 1}" not in names]
@@ -374,7 +377,7 @@ class _Checks:
             rows = np.zeros(len(t), dtype=bool)
             rows[good[back]] = True
             self.bad(fault, rows, f"{self.at(chunk, int(good[k]))}: time stamps must increase strictly; "
-                                  f"t = {tg[k]!r} follows t = {ahead[k]!r}{hint}")
+                                  f"t = {float(tg[k])!r} follows t = {float(ahead[k])!r}{hint}")
             good = np.flatnonzero(~fault)
             tg = t[good]
             if not good.size:
