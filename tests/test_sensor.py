@@ -136,10 +136,14 @@ def test_bad_arguments_are_vfsensor_errors() -> None:
 
     for make in (lambda: MomentumObserver("lwr4", gain="abc"), lambda: ContactDetector(7, threshold="x"),
                  lambda: JointFriction(viscous=np.nan), lambda: JointFriction(smoothing=0.0),
-                 lambda: MomentumObserver("lwr4", friction=JointFriction(viscous=[1.0, 2.0]))):
+                 lambda: MomentumObserver("lwr4", friction=JointFriction(viscous=[1.0, 2.0])),
+                 lambda: VirtualForceSensor(None), lambda: VirtualForceSensor(123)):  # type: ignore[arg-type]
         with pytest.raises(VfsensorError):
             make()
     sensor = VirtualForceSensor("lwr4")
+    for q in (Q + 1e-3j, [0j] * 7):  # NumPy would drop the imaginary part
+        with pytest.raises(InputError, match="must be real"):
+            sensor.update(0.0, q, np.zeros(7), np.zeros(7))
     with pytest.raises(InputError, match="time stamp"):
         sensor.update("later", Q, np.zeros(7), np.zeros(7))
     with pytest.raises(InputError, match="no camera"):

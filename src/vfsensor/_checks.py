@@ -14,6 +14,8 @@ from vfsensor.errors import InputError
 def vector(value: Any, size: int, name: str, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float vector of ``size`` entries (finite unless ``finite`` is
     False), or raise InputError."""
+    if np.iscomplexobj(value):  # (NumPy would drop the imaginary part with a warning)
+        raise InputError(f"{name} must be real, got complex values {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

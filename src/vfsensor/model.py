@@ -91,6 +91,8 @@ class RobotModel:
 
     def __init__(self, urdf: str | Path, payload: tuple[Any, ...] | None = None,
                  package_dirs: Any = (), lock: dict[str, float] | None = None) -> None:
+        if not isinstance(urdf, (str, Path)):
+            raise ModelError(f"robot must be a bundled name, a URDF path or a RobotModel, got {urdf!r}")
         given = Path(urdf)
         named = not given.is_file() and not given.suffix and len(given.parts) == 1
         path = bundled_urdf(str(urdf)) if named else given
