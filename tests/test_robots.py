@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vfsensor.errors import InputError, ModelError
+from vfsensor.errors import InputError, ModelError, UnknownLinkError
 from vfsensor.model import RobotModel
 from vfsensor.perception.surface import RobotSurface, surface_samples
 from vfsensor.proprioception import ResidualLocalizer
@@ -59,6 +59,11 @@ def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel) -> None:
     q_full = np.concatenate([q, [0.0, 0.0]])
     np.testing.assert_allclose(panda.gravity(q), pin.computeGeneralizedGravity(full, full.createData(), q_full)[:7],
                                atol=1e-9)
+    # the gripper's links are named as the link that carries them
+    assert [panda.link_index(name) for name in ("panda_hand", "panda_leftfinger", "panda_link8", "panda_link4")] \
+        == [7, 7, 7, 4]
+    with pytest.raises(UnknownLinkError, match="or a link fixed to one"):
+        panda.link_index("panda_link9")
     opened = RobotModel("panda", lock={"panda_finger_joint1": 0.04})
     assert opened.locked["panda_finger_joint1"] == 0.04
     with pytest.raises(InputError, match=r"cannot lock finger.*movable joints of panda\.urdf are panda_joint1"):

@@ -122,6 +122,9 @@ class RobotModel:
         self.n: int = self.pin.nq
         self.joint_names = [self.pin.names[j] for j in range(1, self.n + 1)]
         self.link_names = [self._body_frame_name(j) for j in range(self.n + 1)]
+        # every URDF link on the arm, by the link that carries it (a tool or gripper fixed to it)
+        self._carrier = {str(f.name): int(f.parentJoint) for f in self.pin.frames
+                         if f.type == pin.FrameType.BODY and f.parentJoint >= 1}
         for j in range(1, self.n + 1):
             if not self.pin.inertias[j].mass > 0:
                 raise ModelError(f"{path}: link {self.link_names[j]} moves with joint {self.joint_names[j - 1]} "
@@ -226,7 +229,8 @@ class RobotModel:
         return cls(robot)
 
     def link_index(self, link: int | str) -> int:
-        """The 1-based index of a link given by index or URDF name; raises UnknownLinkError."""
+        """The 1-based index of a link given by index or URDF name (a link fixed to an arm
+        link, such as a gripper's, gives that arm link); raises UnknownLinkError."""
         if isinstance(link, (int, np.integer)) and not isinstance(link, bool):
             if 1 <= int(link) <= self.n:
                 return int(link)
@@ -235,8 +239,10 @@ class RobotModel:
                 return int(link)
             if link in self.link_names[1:]:
                 return self.link_names.index(link)
+            if link in self._carrier:  # fixed to an arm link (a hand, a tool flange): that link
+                return self._carrier[link]
         raise UnknownLinkError(f"unknown link {link!r} for robot {self.name}: valid links are "
-                               f"1..{self.n} or {', '.join(self.link_names[1:])}")
+                               f"1..{self.n} or {', '.join(self.link_names[1:])} (or a link fixed to one)")
 
     def check_q(self, q: Any, name: str = "q") -> Array:
         """``q`` as a finite (n,) vector, or InputError."""
