@@ -161,6 +161,16 @@ def test_suspect_contact_point_and_tare_window_are_warned(log: Path, tmp_path: P
     assert "warning" not in capsys.readouterr().err
 
 
+def test_a_tare_window_on_a_moving_arm_is_warned(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from vfsensor.sim.scenarios import free_motion
+
+    moving = tmp_path / "moving.csv"
+    write_table(moving, free_motion(0.5).columns())  # exact model: the residual stays level
+    assert main(["estimate", str(moving), "--tare", "0.3", "--out", str(tmp_path / "e.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: joint" in err and "moved by" in err and "not at rest" in err
+
+
 def test_localize_residual_writes_points_and_spreads(log: Path, tmp_path: Path) -> None:
     """Without --contact, ``--localize residual`` reports where the contact is, with the
     radius of the points that explain the residual as well; the truth lies within it."""

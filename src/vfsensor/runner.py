@@ -27,6 +27,7 @@ from vfsensor.sensor import Estimate, VirtualForceSensor
 Array = NDArray[np.float64]
 Sample = tuple[float, Array, Array, "Array | None", bool]
 BLOCK = 2048  # samples run through the sensor at once
+REST_MOTION = 0.01  # [rad] a joint moving more than this during a tare window: not at rest
 
 
 def _samples(chunk: Log, use_dq: bool) -> Iterator[Sample]:
@@ -100,6 +101,7 @@ def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, 
         raise InputError(f"the tare window must be 0 <= start < end [s], got {tare}")
     buffered: list[Log] = []
     rest: list[Array] = []
+    positions: list[Array] = []
     t0 = None
     for chunk in chunks:
         buffered.append(chunk)
@@ -110,6 +112,7 @@ def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, 
             est = _tick(sensor, sample)
             if est.valid and sample[0] >= t0 + start:
                 rest.append(est.residual + sensor.detector.bias)
+                positions.append(sample[1])
         else:
             continue
         break
@@ -119,16 +122,24 @@ def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, 
     if len(rest) < 2:
         raise InputError(f"the tare window {start}..{end} s holds {len(rest)} valid sample(s); need 2 or more")
     rest_r = np.array(rest)
-    _check_rest(rest_r, sensor, (start, end))
+    _check_rest(rest_r, np.array(positions), sensor, (start, end))
     sensor.tare(rest_r)
     sensor.reset()
     return buffered
 
 
-def _check_rest(residuals: Array, sensor: VirtualForceSensor, window: tuple[float, float]) -> None:
-    """Warn when the residual's level changes during the tare window (the robot was not at
-    rest or was touched): the halves' means differ by more than a third of the threshold.
-    Noise alone averages out of the means."""
+def _check_rest(residuals: Array, q: Array, sensor: VirtualForceSensor, window: tuple[float, float]) -> None:
+    """Warn when the robot moved during the tare window (a joint by more than REST_MOTION),
+    or when the residual's level changes there (the robot was not at rest or was touched):
+    the halves' means differ by more than a third of the threshold. Noise alone averages
+    out of the means."""
+    travel = q.max(axis=0) - q.min(axis=0)
+    j = int(np.argmax(travel))
+    if travel[j] > REST_MOTION:
+        warnings.warn(f"joint {j + 1} moved by {travel[j]:.3f} rad during the tare window {window[0]}..{window[1]} s: "
+                      "the robot was not at rest there, so the tared bias and noise are those of the motion",
+                      VfsensorWarning, stacklevel=3)
+        return
     threshold = float(np.linalg.norm(sensor.detector.threshold)) if sensor.detector.mode == "norm" \
         else float(np.min(sensor.detector.threshold))
     half = len(residuals) // 2
