@@ -22,8 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                            "detection (isolated link, intentional touch or collision) and the contact forces by "
                            "the pseudo-inverse of eq. (10)/(11). With --contact, forces are estimated at those "
                            "points at every sample (a point is given in base-frame coordinates at the first "
-                           "sample and moves with its link); without, each detected contact is located from the "
-                           "residual and reported with its point (c1_link, c1_x.., c1_spread)."))
+                           "sample and moves with its link); without, --localize residual locates each detected "
+                           "contact from the residual (c1_link, c1_x.., c1_spread), --recording or --hands from a "
+                           "camera or a hand tracker; with none of these, contacts are detected only."))
     p.add_argument("log", help="joint-signal log: CSV or Parquet (t, q1..qn or q:<joint>, [dq..], tau..), "
                                 "or a ROS bag of JointState")
     add_robot(p)
