@@ -10,6 +10,7 @@ from PIL import Image
 from rosbags.highlevel import AnyReader
 
 from vfsensor.cli import main
+from vfsensor.errors import LogFormatError
 from vfsensor.io.bag import BagWriter
 from vfsensor.io.log import write_table
 from vfsensor.model import RobotModel
@@ -97,6 +98,8 @@ def test_bag_result_read_and_plotted(tmp_path: Path, lwr4: RobotModel) -> None:
     np.testing.assert_allclose(tip, estimates[tf_tick].contacts[0].point, atol=1e-12)
     assert main(["plot", str(tmp_path / "out"), "--scene", "0.5,1.2", "--out", str(tmp_path / "scene.png")]) == 0
     assert (tmp_path / "scene.png").stat().st_size > 10_000
+    with pytest.raises(LogFormatError, match=r"after the bag's last message at 1\.500 s"):
+        read_scene(tmp_path / "out", 99.0)
 
     # A bag of a sensor that locates nothing: the view says the contact was detected, not that there is none.
     blind = VirtualForceSensor(lwr4, locate=False)

@@ -268,6 +268,8 @@ def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[
     stop = int(round(t * 1e9)) + 1
     last: dict[str, Any] = {}
     with AnyReader([Path(path)]) as reader:
+        if stop > reader.end_time + 1_000_000:  # (a millisecond past its last message)
+            raise LogFormatError(f"{path}: t = {t} s is after the bag's last message at {reader.end_time * 1e-9:.3f} s")
         wanted = [c for c in reader.connections if c.topic in (ROBOT_DESCRIPTION, TF, CONTACTS, DETECTION)]
         for c, _, raw in reader.messages(connections=wanted, stop=stop):
             last[c.topic] = reader.deserialize(raw, c.msgtype)
