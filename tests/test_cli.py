@@ -185,3 +185,31 @@ def test_version_is_read_on_demand() -> None:
 def test_config_without_a_file_name_is_one_line(tmp_path: Path, capsys) -> None:
     assert main(["residual", str(tmp_path / "x.csv"), "--out", str(tmp_path / "o.csv"), "--config"]) == 1
     assert "--config needs a file name" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(tmp_path: Path) -> None:
+    """SIGTERM (a supervisor stopping the job) unwinds as Ctrl-C does: exit status 130, one
+    line, the previous output as it was and no temporary file beside it."""
+    import signal
+    import time
+
+    from vfsensor.benchmark import motion
+    from vfsensor.model import RobotModel
+
+    robot = RobotModel("lwr4")
+    t, q, dq, tau = motion(robot, 100_000)
+    write_table(tmp_path / "long.csv", {"t": t} | {f"{name}{j + 1}": x[:, j] for name, x in
+                                                    (("q", q), ("dq", dq), ("tau", tau)) for j in range(7)})
+    (tmp_path / "prev.csv").write_text("previous\n")
+    run = subprocess.Popen([sys.executable, "-m", "vfsensor", "estimate", str(tmp_path / "long.csv"),
+                            "--localize", "residual", "--out", str(tmp_path / "prev.csv")],
+                           stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".prev.csv.*")) and run.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)  # until the output is being written
+    run.send_signal(signal.SIGTERM)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130 and err.strip().splitlines() == ["vfsensor estimate: interrupted"]
+    assert (tmp_path / "prev.csv").read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv", "prev.csv"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 import warnings
 from typing import Any, NoReturn
@@ -71,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             default_show(message, category, *rest, **kw)
 
+    try:  # a termination unwinds as an interrupt does: no temporary output is left behind
+        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    except ValueError:  # (not the main thread: signals are not ours to set)
+        previous = None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", VfsensorWarning)  # the readers warn once per kind and file
@@ -92,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         return _fail(args.command, f"MuJoCo: {exc} (headless rendering needs Mesa's EGL: 'make system' installs "
                                    f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)")
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 
