@@ -158,6 +158,8 @@ LOG_CASES: list[tuple[str, Callable[[Path, Path], Path], str]] = [
     ("parquet truncated", lambda log, tmp: Path(
         (tmp / "t.parquet").write_bytes(_parquet_bytes(log)[:-200]) and tmp / "t.parquet"), "error: cannot read"),
     ("missing file", lambda log, tmp: tmp / "none.csv", "error: cannot read"),
+    ("empty folder", lambda log, tmp: Path((tmp / "adir").mkdir() or tmp / "adir"),
+     "error: cannot read bag"),
     ("bom", text_edit(lambda ls: b"\xef\xbb\xbf" + b"\n".join(ls)), "same"),
     ("leading blank lines", text_edit(lambda ls: b"\n \n\r\n" + b"\n".join(ls)), "same"),
     ("blank lines inside", text_edit(lambda ls: b"\n".join([*ls[:100], b"", b"   ", *ls[100:]])), "same"),

@@ -141,7 +141,12 @@ def test_bad_options_get_one_line(argv: list[str], tmp_path: Path, capsys) -> No
 @pytest.mark.parametrize("option", [["--viscous", "nan"], ["--coulomb", "-1"], ["--gain", "1,2"]])
 def test_bad_observer_options(log: Path, tmp_path: Path, capsys, option: list[str]) -> None:
     assert main(["residual", str(log), *option, "--out", str(tmp_path / "o.csv")]) == 1
-    assert "takes 1 or 7 finite values >= 0" in capsys.readouterr().err
+    assert "takes 1 or 7 finite values >" in capsys.readouterr().err
+
+
+def test_a_zero_gain_is_refused_as_the_option(log: Path, tmp_path: Path, capsys) -> None:
+    assert main(["residual", str(log), "--gain", "0", "--out", str(tmp_path / "o.csv")]) == 1
+    assert "--gain takes 1 or 7 finite values > 0" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(("tare", "message"), [("-1", "--tare must be"), ("nan", "--tare must be"),

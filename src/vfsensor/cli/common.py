@@ -115,13 +115,14 @@ def floats(text: str, name: str) -> np.ndarray:
         raise InputError(f"{name} must be numbers separated by commas, got {text!r}") from None
 
 
-def per_joint(text: str, name: str, n: int) -> np.ndarray:
-    """An option of 1 or n finite values >= 0, as an (n,) array."""
+def per_joint(text: str, name: str, n: int, positive: bool = False) -> np.ndarray:
+    """An option of 1 or n finite values >= 0 (> 0 if ``positive``), as an (n,) array."""
     import numpy as np
 
     values = floats(text, name)
-    if values.size not in (1, n) or not np.all(np.isfinite(values)) or np.any(values < 0):
-        raise InputError(f"{name} takes 1 or {n} finite values >= 0, got {text!r}")
+    if (values.size not in (1, n) or not np.all(np.isfinite(values)) or np.any(values < 0)
+            or (positive and np.any(values == 0))):
+        raise InputError(f"{name} takes 1 or {n} finite values {'>' if positive else '>='} 0, got {text!r}")
     return values if values.size == n else np.full(n, values[0])
 
 
@@ -135,7 +136,8 @@ def make_sensor(args: argparse.Namespace, robot: RobotModel, **options: Any) -> 
     viscous = per_joint(args.viscous, "--viscous", robot.n)
     coulomb = per_joint(args.coulomb, "--coulomb", robot.n)
     friction = JointFriction(viscous, coulomb) if np.any(viscous) or np.any(coulomb) else None
-    return VirtualForceSensor(robot, gain=per_joint(args.gain, "--gain", robot.n), friction=friction, **options)
+    gain = per_joint(args.gain, "--gain", robot.n, positive=True)
+    return VirtualForceSensor(robot, gain=gain, friction=friction, **options)
 
 
 def run_to_table(args: argparse.Namespace, sensor: VirtualForceSensor, frames: Any = None,

@@ -120,6 +120,8 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
                 yield chunk.log(where)
     except (AnyReaderError, KeyError, ValueError, AssertionError, struct.error) as exc:
         raise LogFormatError(f"cannot read bag {path}: {exc}") from exc
+    except FileNotFoundError as exc:  # a folder without the bag's metadata.yaml, say
+        raise LogFormatError(f"cannot read bag {path}: {exc} (a ROS 2 bag folder holds metadata.yaml)") from exc
 
 
 class _JointStateDecoder:
