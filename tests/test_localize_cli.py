@@ -44,11 +44,13 @@ def test_depth_files_png_and_npy(tmp_path: Path) -> None:
     np.testing.assert_allclose(npy, [[0, 1.2346, 0], [3.0, 65.0, 0]], atol=1e-6)
 
 
-def test_localize_cli(recording: Path, tmp_path: Path) -> None:
+def test_localize_cli(recording: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "contacts.csv"
     assert main(["localize", str(recording), "--robot", "lwr4", "--hands", str(recording / "hands.csv"),
                  "--out", str(out)]) == 0
     got, truth = read_table(out), read_table(recording / "truth.csv")
+    said = capsys.readouterr().out
+    assert f"wrote {len(got['t'])} frames to {out}: contacts located in {int(np.sum(got['n_contacts'] > 0))}" in said
     assert list(got)[:6] == ["t", "n_contacts", "c1_link", "c1_x", "c1_y", "c1_z"]
     both = (truth["h1_contact"] > 0) & (truth["h2_contact"] > 0)
     assert both.any() and np.all(got["n_contacts"][both] == 2)

@@ -49,3 +49,4 @@ def run(args: argparse.Namespace) -> None:
         for a, axis in enumerate("xyz"):
             cols[f"c{j + 1}_{axis}"] = np.array([r[j].point[a] if j < len(r) else np.nan for r in rows])
     write_table(args.out, cols, inputs=[args.recording] + ([args.hands] if args.hands else []))
+    print(f"wrote {len(rows)} frames to {args.out}: contacts located in {sum(1 for r in rows if r)}")
