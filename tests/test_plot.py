@@ -34,6 +34,7 @@ def test_csv_result_read_and_plotted(tmp_path: Path, capsys: pytest.CaptureFixtu
              "kind": kind}
     cols |= {f"f1_{a}": f[:, j] for j, a in enumerate("xyz")}
     cols |= {f"f1_{a}_std": std[:, j] for j, a in enumerate("xyz")}
+    cols |= {f"f2_{a}": np.full(N, np.nan) for a in "xyz"}  # a second slot never filled: not drawn
     write_table(tmp_path / "est.csv", cols)
     res = read_result(tmp_path / "est.csv")
     np.testing.assert_array_equal(res.t, t)

@@ -200,6 +200,8 @@ def plot_result(result: Result, title: str | None = None) -> Any:
         ax_f = axes[1]
         styles = ("-", "--", ":", "-.")
         for k, (f, std) in enumerate(zip(r.forces, r.force_std)):
+            if not np.isfinite(f).any():
+                continue  # a contact slot never filled: no lines, no legend entries
             for a, axis in enumerate("xyz"):
                 ax_f.plot(r.t[s], f[s, a], lw=1.3, ls=styles[k % 4], color=AXIS_COLORS[a],
                           label=f"$F_{{{k + 1},{axis}}}$")
