@@ -127,6 +127,7 @@ def test_usage_errors_get_one_line_and_status_2(argv: list[str], said: str, caps
     ["simulate", "push-link4", "--duration", "-1"],
     ["simulate", "push-link4", "--duration", "nan"],
     ["simulate", "push-link4", "--duration", "0"],
+    ["simulate", "push-link4", "--duration", "0.0005"],
     ["simulate", "push-link4", "--seed", "-1"],
     ["bench", "--frames", "0"],
 ])

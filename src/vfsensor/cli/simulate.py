@@ -40,8 +40,8 @@ def run(args: argparse.Namespace) -> None:
         return
     if args.out is None:
         raise InputError("--out is required: the log (CSV or Parquet) or the recording folder to write")
-    if args.duration is not None:
-        scalar(args.duration, "--duration [s]", 0.0, strict=True)
+    if args.duration is not None and scalar(args.duration, "--duration [s]", 0.0, strict=True) < 0.002:
+        raise InputError(f"--duration must be at least 0.002 s (two samples at 1 kHz), got {args.duration}")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     if args.payload is not None:
