@@ -1,8 +1,8 @@
 """Camera-free contact localization and force estimation, scored against MuJoCo.
 
-``python bench/camera_free.py [--robot lwr4] [--cases 4] [--seed 0] [--quick] [--json OUT.json]``
-(``--json`` adds the run to the file under the arm's name: bench/camera_free_results.json
-holds one run per arm.)
+``python bench/camera_free.py [--robot lwr4] [--cases 4] [--seed 0] [--quick] [--friction 0.5]
+[--force-scale 50] [--json OUT.json]`` (``--json`` adds the run to the file under the arm's
+name: bench/camera_free_results.json holds one run per arm.)
 
 For every link from 3 to n, ``--cases`` pushes of 10-50 N at seeded random points of the
 link's outer surface (``vfsensor.sim.sampling.surface_points``), the force fixed in the link's
@@ -181,9 +181,10 @@ def _observe(rec: Any, model: RobotModel, gain: float = GAIN) -> tuple[Array, Ar
 
 
 def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, localizer: dict,
-             duration: float, fixed: Callable[[], None] | None = None) -> dict[str, Any]:
+             duration: float, fixed: Callable[[], None] | None = None, friction: float = 0.5) -> dict[str, Any]:
     """One push: localization and force at the end of it, and the localizer's call times;
-    with ``fixed``, the times of that computation too, run right after every call."""
+    with ``fixed``, the times of that computation too, run right after every call;
+    ``friction``: the friction coefficient the localizer assumes."""
     true_model = _model(robot_name)
     model = true_model.perturbed(seed) if noise else true_model
     rng = np.random.default_rng(seed)
@@ -193,7 +194,7 @@ def run_case(robot_name: str, link: int, seed: int, moving: bool, noise: bool, l
     std = np.maximum(detector.noise_std, STD_FLOOR)
     if robot_name not in localizer:  # built once, as the sensor builds it (the model error is dynamics only)
         localizer.clear()
-        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std, lag=1.0 / GAIN)
+        localizer[robot_name] = ResidualLocalizer(true_model, residual_std=std, friction=friction, lag=1.0 / GAIN)
     loc: ResidualLocalizer = localizer[robot_name]
     loc.set_noise(std)  # the tare's noise level, as the sensor sets it
     loc.reset()
@@ -441,7 +442,7 @@ def format_summary(table: dict[str, Any], forces: dict[str, Any]) -> str:
                      f" s_min min/median {f['s_min_mm'][0]:.2f}/{f['s_min_mm'][1]:.2f} mm;"
                      f" {len(m)} cases (left out: {f['left_at_a_limit']} at a joint limit,"
                      f" {f['left_outside_the_range']} with no tick in that s_min range,"
-                     f" {f['left_no_configuration']} links with no such configuration);"
+                     f" {f['left_no_configuration']} with no such configuration found);"
                      f" estimate {1e6 * np.median(f['times']):.0f} us median, "
                      f"{1e6 * np.percentile(f['times'], 99):.0f} us p99")
     return "\n".join(lines)
@@ -454,6 +455,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="a smoke test: one case on two links")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--friction", type=float, default=0.5,
+                        help="the friction coefficient the localizer assumes (the sensor's contact_friction)")
     parser.add_argument("--force-scale", type=float, default=50.0,
                         help="prior std [N] of each force component of the near-singular force estimates")
     args = parser.parse_args(argv)
@@ -470,7 +473,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for link in links:
                 for j in range(count):
                     seed = args.seed + 100 * link + j
-                    cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration, fixed))
+                    cases.append(run_case(args.robot, link, seed, moving, noise, cache, duration, fixed,
+                                          args.friction))
                     if fixed is None and cases[-1].get("times"):
                         fixed = fixed_work(float(np.median(cases[-1]["times"])))
     table = summarize(cases)
@@ -482,6 +486,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(format_summary(table, forces))
     result = {"command": "python bench/camera_free.py " + " ".join(sys.argv[1:] if argv is None else argv),
               "load_average_1min": [load, os.getloadavg()[0]],  # at the start and the end: timings move with it
+              "friction": args.friction,
               "table": table,
               "forces": {k: {kk: vv for kk, vv in v.items() if kk != "times"} for k, v in forces.items()},
               "cases": [{k: v for k, v in c.items() if k not in ("times", "cpu", "tick_times", "first_times", "host")}

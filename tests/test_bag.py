@@ -291,7 +291,7 @@ def test_a_result_bag_replaces_only_a_bag_or_an_empty_folder(tmp_path: Path, lwr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "notes", "project"]  # no temporary left
 
 
-def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_log: Log) -> None:
+def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_log: Log, capsys) -> None:
     from vfsensor.cli import main
 
     logs = tmp_path / "logs"
@@ -300,6 +300,7 @@ def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_l
     before = (logs / "run.csv").read_bytes()
     for out in (logs, tmp_path):
         assert main(["residual", str(logs / "run.csv"), "--out", str(out)]) == 1
+        assert "holds the input" in capsys.readouterr().err
     assert [p.name for p in logs.iterdir()] == ["run.csv"] and (logs / "run.csv").read_bytes() == before
 
 

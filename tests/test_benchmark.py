@@ -19,3 +19,8 @@ def test_every_tick_is_timed_beside_its_floor_and_the_host_baseline_beside_the_r
     # the fixed computation is sized on the residual-located ticks of the same run
     assert 0.3 < fig["host_median_us"] / fig["tick_residual_us"] < 3.0
     assert fig["host_max_us"] >= fig["host_median_us"]
+
+
+def test_a_run_of_one_block_still_has_its_host_baseline() -> None:
+    fig = tick_figures(ticks=40)
+    assert 0 < fig["host_median_us"] <= fig["host_max_us"]

@@ -64,6 +64,9 @@ def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel) -> None:
         == [7, 7, 7, 4]
     with pytest.raises(UnknownLinkError, match="or a link fixed to one"):
         panda.link_index("panda_link9")
+    state = panda.update(np.zeros(7), np.zeros(7))
+    with pytest.raises(UnknownLinkError, match=r"fixed to link 7 \(panda_link7\)"):
+        state.to_world("panda_hand", [0.0, 0.0, 0.1])  # hand-frame coordinates are not link 7's
     opened = RobotModel("panda", lock={"panda_finger_joint1": 0.04})
     assert opened.locked["panda_finger_joint1"] == 0.04
     with pytest.raises(InputError, match=r"cannot lock finger.*movable joints of panda\.urdf are panda_joint1"):

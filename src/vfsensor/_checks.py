@@ -14,12 +14,14 @@ from vfsensor.errors import InputError
 def vector(value: Any, size: int, name: str, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float vector of ``size`` entries (finite unless ``finite`` is
     False), or raise InputError."""
-    if np.iscomplexobj(value):  # (NumPy would drop the imaginary part with a warning)
-        raise InputError(f"{name} must be real, got complex values {value!r}")
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        real = raw.dtype.kind != "c"  # (NumPy would drop the imaginary part with a warning)
+        arr = raw.astype(float, copy=False) if real else raw
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {value!r}") from exc
+    if not real:
+        raise InputError(f"{name} must be real, got complex values {value!r}")
     if arr.shape != (size,):
         raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
     if finite and not all_finite(arr):

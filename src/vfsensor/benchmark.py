@@ -17,8 +17,8 @@ dynamics, a force of 20 N applied where there is a contact):
     tick_two_contacts  two known points
 
 each with its median and 99th percentile [us] and its ratio to the floor; the residual tick's
-maximum beside that of a fixed computation of the same median length (sized on the first
-tenth of its ticks), timed as often in the same moments, after each block of ticks
+maximum beside that of a fixed computation of the same median length (sized on the ticks
+just before the end of the first tenth), timed as often in the same moments, after each block of ticks
 (``host_max_us``: what the host's interruptions alone add to a call). Offline: samples
 per second and peak memory of ``vfsensor residual`` and ``vfsensor estimate`` (one known
 contact) over a simulated-signal log of ``offline_minutes``. Perception: milliseconds per
@@ -148,7 +148,8 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         every BLOCK ticks, the floor on the same configurations (each in a loop of its own,
         as fast as it gets; the host's speed drifts, so a ratio holds only against a floor
         measured in the same moments). ``host``: filled with the times of a fixed computation
-        sized to the ticks' median at the end of the start, timed as often after each block."""
+        of the ticks' median length (sized on the ticks just before the end of the first tenth),
+        timed as often after each later block, or after the run if it has no later block."""
         times: list[float] = []
         floors: list[float] = []
         fixed: Callable[[], None] | None = None
@@ -165,6 +166,9 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
                 host.extend(_seconds(fixed) for _ in block)
             elif host is not None and len(times) >= ticks // 10:
                 fixed = fixed_work(float(np.median(times[len(times) // 2:])))
+        if host is not None and not host:  # a run of one block: the fixed computation after it
+            fixed = fixed or fixed_work(float(np.median(times)))
+            host.extend(_seconds(fixed) for _ in times)
         floor.extend(floors[ticks // 10:])
         return times[ticks // 10:], float(np.median(floors[ticks // 10:]))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,7 +92,7 @@ class RobotModel:
 
     def __init__(self, urdf: str | Path, payload: tuple[Any, ...] | None = None,
                  package_dirs: Any = (), lock: dict[str, float] | None = None) -> None:
-        if not isinstance(urdf, (str, Path)):
+        if not isinstance(urdf, (str, os.PathLike)):
             raise ModelError(f"robot must be a bundled name, a URDF path or a RobotModel, got {urdf!r}")
         given = Path(urdf)
         named = not given.is_file() and not given.suffix and len(given.parts) == 1
@@ -228,9 +229,11 @@ class RobotModel:
             return cls(str(robot), robot.payload, robot.package_dirs, robot.lock)
         return cls(robot)
 
-    def link_index(self, link: int | str) -> int:
-        """The 1-based index of a link given by index or URDF name (a link fixed to an arm
-        link, such as a gripper's, gives that arm link); raises UnknownLinkError."""
+    def link_index(self, link: int | str, fixed: bool = True) -> int:
+        """The 1-based index of a link given by index or URDF name; a link fixed to an arm
+        link, such as a gripper's, gives that arm link (unless ``fixed`` is False: where
+        coordinates are in the link's own frame, the arm link's frame is not the fixed
+        one's). Raises UnknownLinkError."""
         if isinstance(link, (int, np.integer)) and not isinstance(link, bool):
             if 1 <= int(link) <= self.n:
                 return int(link)
@@ -240,6 +243,10 @@ class RobotModel:
             if link in self.link_names[1:]:
                 return self.link_names.index(link)
             if link in self._carrier:  # fixed to an arm link (a hand, a tool flange): that link
+                if not fixed:
+                    carrier = self._carrier[link]
+                    raise UnknownLinkError(f"link {link!r} is fixed to link {carrier} ({self.link_names[carrier]}): "
+                                           f"give the coordinates in that link's frame, and that link")
                 return self._carrier[link]
         raise UnknownLinkError(f"unknown link {link!r} for robot {self.name}: valid links are "
                                f"1..{self.n} or {', '.join(self.link_names[1:])} (or a link fixed to one)")
@@ -383,13 +390,13 @@ class ModelState:
         return np.array([self.jacobian(j) for j in range(self.robot.n + 1)])
 
     def to_local(self, link: int | str, point: Any) -> Array:
-        """A base-frame point [m] expressed in the frame of ``link``."""
-        R, p = self.frame(self.robot.link_index(link))
+        """A base-frame point [m] expressed in the frame of ``link`` (an arm link)."""
+        R, p = self.frame(self.robot.link_index(link, fixed=False))
         return R.T @ (vector(point, 3, "point") - p)
 
     def to_world(self, link: int | str, point: Any) -> Array:
-        """A point [m] given in the frame of ``link``, in the base frame."""
-        R, p = self.frame(self.robot.link_index(link))
+        """A point [m] given in the frame of ``link`` (an arm link), in the base frame."""
+        R, p = self.frame(self.robot.link_index(link, fixed=False))
         return R @ vector(point, 3, "point") + p
 
     def contact_jacobian(self, link: int | str, point: Any,

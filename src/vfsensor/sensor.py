@@ -757,9 +757,13 @@ def _eigh(S: Array) -> tuple[Array, Array]:
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
     """``value`` as an (rows, n) float array (maybe the caller's own), or InputError."""
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        real = raw.dtype.kind != "c"  # (NumPy would drop the imaginary part with a warning)
+        arr = raw.astype(float, copy=False) if real else raw
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if not real:
+        raise InputError(f"{name} must be real, got complex values")
     if arr.shape != (rows, n):
         raise InputError(f"{name} must have shape ({rows}, {n}) for {rows} time stamps, got {arr.shape}")
     return arr

@@ -73,9 +73,9 @@ def main(argv: list[str] | None = None) -> int:
             default_show(message, category, *rest, **kw)
 
     try:  # a termination unwinds as an interrupt does: no temporary output is left behind
-        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        previous, installed = signal.signal(signal.SIGTERM, signal.default_int_handler), True
     except ValueError:  # (not the main thread: signals are not ours to set)
-        previous = None
+        previous, installed = None, False
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", VfsensorWarning)  # the readers warn once per kind and file
@@ -98,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(args.command, f"MuJoCo: {exc} (headless rendering needs Mesa's EGL: 'make system' installs "
                                    f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)")
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if installed:  # (None: a handler set outside Python, which cannot be put back; the default then)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     return 0
 
 

@@ -102,7 +102,8 @@ def run(args: argparse.Namespace) -> None:
     camera, frames = _frames(args, robot) if seeing else (None, None)
     sensor = make_sensor(args, robot, detector=detector, residual_std=std, full_wrench=args.full_wrench,
                          method=args.method, force_scale=args.force_scale, camera=camera, cross_check=seeing,
-                         locate=seeing or args.localize == "residual", contact_friction=args.contact_friction)
+                         locate=seeing or args.localize == "residual",
+                         contact_friction=_friction(args.contact_friction))
     for link, point in contacts:
         sensor.attach(link, point)
     # a slot per contact the sensor can report: the camera's two hands, the residual's one or two points
@@ -130,3 +131,9 @@ def _frames(args: argparse.Namespace, robot: RobotModel) -> tuple[Any, Any]:
     tracked = rec.hands
     return rec.camera, ((float(rec.t[i]), rec.depth(i), None if tracked is None else tracked[i])
                         for i in range(len(rec)))
+
+
+def _friction(value: float) -> float:
+    from vfsensor._checks import scalar
+
+    return scalar(value, "--contact-friction", 0.0)

@@ -532,7 +532,7 @@ def refuse_overwriting_inputs(path: str | Path, inputs: Sequence[str | Path]) ->
             raise OutputError(f"output {path} is the input {given}: choose another output path")
         if inp.is_dir() and out.is_relative_to(inp):
             raise OutputError(f"output {path} is inside the input folder {given}: choose another output path")
-        if inp.is_relative_to(out):
+        if inp.exists() and inp.is_relative_to(out):
             raise OutputError(f"output {path} holds the input {given}: choose another output path")
 
 
