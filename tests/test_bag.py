@@ -302,6 +302,8 @@ def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_l
         assert main(["residual", str(logs / "run.csv"), "--out", str(out)]) == 1
         assert "holds the input" in capsys.readouterr().err
     assert [p.name for p in logs.iterdir()] == ["run.csv"] and (logs / "run.csv").read_bytes() == before
+    assert main(["residual", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 1
+    assert "holds the input" not in capsys.readouterr().err  # a missing input is held by no folder
 
 
 def test_csv_written_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -> None:

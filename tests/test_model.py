@@ -96,6 +96,11 @@ def test_bad_models_and_states(tmp_path, lwr4: RobotModel) -> None:
     broken.write_text("<robot name='x'><link name='a'></robot>")
     with pytest.raises(ModelError, match="cannot load URDF"):
         RobotModel(broken)
+    class Described:  # any os.PathLike names a file
+        def __fspath__(self) -> str:
+            return str(lwr4.urdf_path)
+
+    assert RobotModel(Described()).n == 7  # type: ignore[arg-type]
     binary = tmp_path / "binary.urdf"
     binary.write_bytes(bytes(np.random.default_rng(0).integers(128, 256, 300, dtype=np.uint8)))
     with pytest.raises(ModelError, match="not text"):
