@@ -191,3 +191,23 @@ def test_localize_residual_writes_points_and_spreads(log: Path, tmp_path: Path) 
     assert np.all(error <= np.maximum(spread, 0.01) + 0.002)
     assert main(["estimate", str(log), "--localize", "residual", "--contact", contact_arg(4, PUSH_POINT),
                  "--out", str(tmp_path / "x.csv")]) == 1
+
+
+def test_a_parquet_result_keeps_numeric_link_and_rank_columns_whatever_its_first_chunk(log: Path,
+                                                                                      tmp_path: Path) -> None:
+    """Chunks of 100 samples: the first has no contact (the push starts at 0.3 s), later ones
+    do. The link, point-link and rank columns stay numeric (an all-empty first chunk had made
+    them text), and the CSV of the same run spells them as whole numbers."""
+    import pyarrow.parquet as pq
+
+    from vfsensor.runner import run_file
+    from vfsensor.sensor import VirtualForceSensor
+
+    for out in (tmp_path / "r.parquet", tmp_path / "r.csv"):
+        run_file(VirtualForceSensor("lwr4", gain=100.0), log, out, chunk_size=100, progress=False,
+                 slots=2, located=True)
+    schema = pq.read_table(tmp_path / "r.parquet").schema
+    for name in ("link", "c1_link", "c2_link", "rank"):
+        assert str(schema.field(name).type) == "double", name
+    _, cols = read_rows(tmp_path / "r.csv")
+    assert "4" in cols["link"] and "4.0" not in cols["link"]

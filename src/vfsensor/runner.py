@@ -176,7 +176,7 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
     r = np.array([e.residual for e in estimates]).reshape(N, n)
     cols |= {f"r{j + 1}": r[:, j] for j in range(n)}
     cols |= {"valid": [int(e.valid) for e in estimates], "contact": [int(e.contact) for e in estimates],
-             "link": [e.detection.link for e in estimates], "kind": [e.detection.kind for e in estimates]}
+             "link": _whole([e.detection.link for e in estimates]), "kind": [e.detection.kind for e in estimates]}
     for k in range(slots):
         here = [e.contacts[k] if k < len(e.contacts) else None for e in estimates]
 
@@ -185,7 +185,7 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
 
         name = f"{k + 1}"
         if located:
-            cols[f"c{name}_link"] = [c.link if c is not None else None for c in here]
+            cols[f"c{name}_link"] = _whole([c.link if c is not None else None for c in here])
             points = block(lambda c: c.point)
             cols |= {f"c{name}_{a}": points[:, j] for j, a in enumerate("xyz")}
             cols[f"c{name}_spread"] = np.array([c.spread if c is not None else np.nan for c in here])
@@ -202,7 +202,7 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
             std = block(lambda c: c.force_std)
             cols |= {f"f{name}_{a}_std": std[:, j] for j, a in enumerate("xyz")}
     if slots:
-        cols["rank"] = [e.forces.rank if e.forces is not None else None for e in estimates]
+        cols["rank"] = _whole([e.forces.rank if e.forces is not None else None for e in estimates])
     return cols
 
 
@@ -214,6 +214,12 @@ class RunSummary:
     samples: int
     events: int
     rejected: int
+
+
+def _whole(values: list[int | None]) -> Array:
+    """Whole numbers with gaps (None) as a float column, NaN for the gaps: numeric in every
+    chunk of a Parquet result, even one with no value at all (CSV writes 4, not 4.0)."""
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
 def run_file(sensor: VirtualForceSensor, log_path: str | Path, out: str | Path, *,
