@@ -44,6 +44,8 @@ def test_options_come_from_the_file_and_the_command_line_wins(log: Path, tmp_pat
     ('gain = [1, 2]\n', "gain takes one value"),
     ('no-dq = "yes"\n', "no-dq is a flag"),
     ('gain = \n', "not a valid TOML file"),
+    ('threshold = "abc"\n', "bad.toml: threshold = 'abc' is not a valid value"),
+    ('[estimate]\nmethod = "foo"\n', "bad.toml: method = 'foo' is not one of map, damped"),
 ])
 def test_bad_files_are_one_line_errors(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                        text: str, message: str) -> None:

@@ -110,8 +110,21 @@ def config_arguments(path: str, parser: argparse.ArgumentParser, command: str) -
             if isinstance(item, (dict, list)):
                 raise InputError(f"{file}: {key} takes numbers or text, got {item!r}")
             text = str(item).lower() if isinstance(item, bool) else str(item)
+            _check_value(file, key, action, text)
             tokens += [option, text]
     return tokens
+
+
+def _check_value(file: Path, key: str, action: argparse.Action, text: str) -> None:
+    """InputError naming the file if argparse would refuse ``text`` for ``action`` (it would
+    blame the command line's option)."""
+    if action.choices is not None and text not in action.choices:
+        raise InputError(f"{file}: {key} = {text!r} is not one of {', '.join(map(str, action.choices))}")
+    if callable(action.type):
+        try:
+            action.type(text)
+        except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
+            raise InputError(f"{file}: {key} = {text!r} is not a valid value ({exc})") from None
 
 
 def defaults_toml(parser: argparse.ArgumentParser) -> str:
