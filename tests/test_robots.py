@@ -51,7 +51,7 @@ def test_named_robots_load_with_their_arm_chain(panda: RobotModel, ur5: RobotMod
         assert any(s.kind == "mesh" for s in robot.shapes)
 
 
-def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel) -> None:
+def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel, caplog) -> None:
     """The hand and fingers' mass moves with joint 7: the model's gravity torque is that of
     the full URDF with the fingers at their locked position."""
     full = pin.buildModelFromUrdf(str(panda.urdf_path))
@@ -67,8 +67,12 @@ def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel) -> None:
     state = panda.update(np.zeros(7), np.zeros(7))
     with pytest.raises(UnknownLinkError, match=r"fixed to link 7 \(panda_link7\)"):
         state.to_world("panda_hand", [0.0, 0.0, 0.1])  # hand-frame coordinates are not link 7's
-    opened = RobotModel("panda", lock={"panda_finger_joint1": 0.04})
+    with caplog.at_level(logging.WARNING, logger="vfsensor"):
+        opened = RobotModel("panda", lock={"panda_finger_joint1": 0.04})
     assert opened.locked["panda_finger_joint1"] == 0.04
+    said = [r.message for r in caplog.records]
+    assert "vfsensor: panda: locked panda_finger_joint1=0.04 (as asked)" in said
+    assert "vfsensor: panda: locked panda_finger_joint2=0 (not joints of the arm)" in said
     with pytest.raises(InputError, match=r"cannot lock finger.*movable joints of panda\.urdf are panda_joint1"):
         RobotModel("panda", lock={"finger": 0.0})
 

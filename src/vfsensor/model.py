@@ -117,9 +117,12 @@ class RobotModel:
                 reference[full.joints[j].idx_q] = value
         self.pin, self.geometry_model = (pin.buildReducedModel(full, geometry, ids, reference) if ids
                                          else (full, geometry))
-        if self.locked:
-            log.warning("vfsensor: %s: locked %s (not joints of the arm)", self.name,
-                        ", ".join(f"{k}={v:g}" for k, v in self.locked.items()))
+        asked = dict(lock or {})
+        for what, names in (("as asked", [k for k in self.locked if k in asked]),
+                            ("not joints of the arm", [k for k in self.locked if k not in asked])):
+            if names:
+                log.warning("vfsensor: %s: locked %s (%s)", self.name,
+                            ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
         self.n: int = self.pin.nq
         self.joint_names = [self.pin.names[j] for j in range(1, self.n + 1)]
         self.link_names = [self._body_frame_name(j) for j in range(self.n + 1)]
