@@ -134,3 +134,32 @@ def test_every_non_finite_entry_is_caught_and_no_large_value_is_mistaken_for_one
     huge = np.full(7, np.finfo(float).max)
     huge[::2] *= -1
     assert np.array_equal(lwr4.check_q(huge), huge)
+
+
+def test_link_indices_out_of_range_are_errors_not_crashes(lwr4: RobotModel) -> None:
+    """Pinocchio reads past its arrays for an index beyond the model (a segfault for a
+    Jacobian, another link's frame for -1): every index is checked first."""
+    state = lwr4.update(np.zeros(7), np.zeros(7))
+    for call in (lambda: state.jacobian(8), lambda: state.jacobian(-1), lambda: state.frame(-1),
+                 lambda: state.link_point(9, np.zeros(3)), lambda: state.link_point_jacobian(9, np.zeros(3)),
+                 lambda: state.link_point_jacobian(True, np.zeros(3))):
+        with pytest.raises(UnknownLinkError, match=r"index 0\.\.7"):
+            call()
+    with pytest.raises(InputError, match=r"shape \(3,\)"):
+        state.link_point(4, np.zeros(2))
+    np.testing.assert_array_equal(state.link_point_jacobian(4, [0.0, 0.0, 0.1]),
+                                  state.link_point_jacobian(4, np.array([0.0, 0.0, 0.1])))
+
+
+def test_the_models_own_calls_leave_live_states_right(lwr4: RobotModel) -> None:
+    """RobotModel.link_placements, gravity and mass_matrix share Pinocchio's data with the
+    states: a state's frames and Jacobians stay its own after them."""
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-1, 1, 7)
+    state = lwr4.update(q, np.zeros(7))
+    local = np.array([0.01, 0.02, 0.03])
+    J, p = state.link_point_jacobian(5, local), state.link_point(5, local)
+    for other in (lwr4.link_placements, lwr4.gravity, lwr4.mass_matrix):
+        other(rng.uniform(-1, 1, 7))
+        np.testing.assert_allclose(state.link_point_jacobian(5, local), J, atol=1e-15)
+        np.testing.assert_allclose(state.link_point(5, local), p, atol=1e-15)

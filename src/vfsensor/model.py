@@ -280,15 +280,18 @@ class RobotModel:
 
     def mass_matrix(self, q: Any) -> Array:
         """M(q) [kg m^2], (n, n)."""
+        self._kinematics_of = None  # the shared Pinocchio data is about to change
         M = pin.crba(self.pin, self.data, self.check_q(q))
         return np.triu(M) + np.triu(M, 1).T
 
     def gravity(self, q: Any) -> Array:
         """g(q) [Nm], (n,)."""
+        self._kinematics_of = None
         return np.array(pin.computeGeneralizedGravity(self.pin, self.data, self.check_q(q)))
 
     def link_placements(self, q: Any) -> tuple[Array, Array]:
         """Link frames at q: rotations (n+1, 3, 3) and origins (n+1, 3) [m], base first."""
+        self._kinematics_of = None
         pin.forwardKinematics(self.pin, self.data, self.check_q(q))
         R = np.array([self.data.oMi[j].rotation for j in range(self.n + 1)])
         p = np.array([self.data.oMi[j].translation for j in range(self.n + 1)])
@@ -348,10 +351,20 @@ class ModelState:
             pin.computeJointJacobians(robot.pin, robot.data, self.q)
             robot._kinematics_of = self
 
+    def _index(self, link: Any) -> int:
+        """``link`` as a link index 0..n (0 = base), or UnknownLinkError (Pinocchio would read
+        past its arrays)."""
+        n = self.robot.n
+        if isinstance(link, (int, np.integer)) and not isinstance(link, bool) and 0 <= int(link) <= n:
+            return int(link)
+        raise UnknownLinkError(f"link must be an index 0..{n} (0 = the base) of robot {self.robot.name}, got "
+                               f"{link!r} (to_world, to_local and contact_jacobian also take link names)")
+
     def frame(self, link: int) -> tuple[Array, Array]:
         """Rotation (3, 3) and origin (3,) [m] of link ``link`` (0 = base), base frame."""
         out = self._frames.get(link)
         if out is None:
+            link = self._index(link)
             self._kinematics()
             H = self.robot.data.oMi[link].homogeneous  # a copy: one conversion for both parts
             out = self._frames[link] = (H[:3, :3], H[:3, 3])
@@ -361,6 +374,7 @@ class ModelState:
         """(6, n) geometric Jacobian of link ``link``'s frame origin, linear rows first, base axes."""
         out = self._jacobians.get(link)
         if out is None:
+            link = self._index(link)
             self._kinematics()
             out = self._jacobians[link] = pin.getJointJacobian(self.robot.pin, self.robot.data, link,
                                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -420,15 +434,22 @@ class ModelState:
     def link_point(self, link: int, local: Array) -> Array:
         """A point (3,) float array [m] given in the frame of link ``link`` (a valid index), in
         the base frame."""
+        if type(local) is not np.ndarray or local.shape != (3,):
+            local = vector(local, 3, "point")
         frame = self._frames.get(link)
         if frame is not None:
             return frame[0] @ local + frame[1]
+        link = self._index(link)
         self._kinematics()
         return self.robot.data.oMi[link].act(local)  # one call: no frame taken out for it
 
     def link_point_jacobian(self, link: int, local: Array) -> Array:
         """``point_jacobian`` of a point (3,) float array [m] given in the frame of link ``link``
         (Pinocchio's frame Jacobian at the point's placement on the link)."""
+        if type(link) is not int or not 0 <= link <= self.robot.n:
+            link = self._index(link)
+        if type(local) is not np.ndarray or local.shape != (3,) or local.dtype != np.float64:
+            local = vector(local, 3, "point")
         self._kinematics()
         robot = self.robot
         robot._placement.translation = local
