@@ -145,3 +145,39 @@ def test_contact_spread_drawn_as_a_sphere(lwr4: RobotModel) -> None:
     (markers,) = [msg for topic, _, msg in outputs.tick(est) if topic == "/vfsensor/contacts"]
     (sphere,) = [m for m in markers.markers if m.ns == "vfsensor/spread"]
     assert sphere.type == 2 and sphere.scale.x == pytest.approx(0.06) and sphere.pose.position.z == 0.5
+
+
+@pytest.mark.parametrize("name", ["ur5", "xarm7", "panda"])
+def test_tf_joins_every_link_to_the_frame_the_contacts_are_stamped_in(name: str) -> None:
+    """UR5's and xArm7's URDFs fix their base link to a 'world' link: /tf carries that fixed
+    transform too, so that every link composes, from the wrenches' and points' frame, to
+    where Pinocchio puts it; a full-wrench contact's moment is the wrench's torque."""
+    from vfsensor.ros.adapter import OutputMessages
+    from vfsensor.sensor import VirtualForceSensor
+
+    robot = RobotModel(name)
+    q = np.random.default_rng(5).uniform(np.maximum(robot.lower, -2), np.minimum(robot.upper, 2))
+    sensor = VirtualForceSensor(robot, full_wrench=True, locate=False)
+    state = robot.update(q, np.zeros(robot.n))
+    sensor.attach(robot.n, state.positions[robot.n] + [0.0, 0.0, 0.05])
+    tau = state.gravity + np.linspace(0.5, 2.0, robot.n)  # an external torque the contact explains
+    for k in range(5):
+        est = sensor.update(0.001 * k, q, tau, np.zeros(robot.n))
+    out = {topic: msg for topic, _, msg in OutputMessages(robot, make).tick(est)}
+    base = out["/vfsensor/contact_1/wrench"].header.frame_id
+    frames = {base: np.eye(4)}
+    pending = list(out["/tf"].transforms)
+    while pending:  # compose parents before children, whatever their order
+        ts = next(t for t in pending if t.header.frame_id in frames)
+        pending.remove(ts)
+        T = np.eye(4)
+        r, p = ts.transform.rotation, ts.transform.translation
+        T[:3, :3], T[:3, 3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix(), [p.x, p.y, p.z]
+        frames[ts.child_frame_id] = frames[ts.header.frame_id] @ T
+    R, p = robot.link_placements(q)
+    for i in range(1, robot.n + 1):
+        np.testing.assert_allclose(frames[robot.link_names[i]][:3, :3], R[i], atol=1e-12)
+        np.testing.assert_allclose(frames[robot.link_names[i]][:3, 3], p[i], atol=1e-12)
+    torque = out["/vfsensor/contact_1/wrench"].wrench.torque
+    assert est.contacts[0].moment is not None and np.linalg.norm(est.contacts[0].moment) > 0
+    np.testing.assert_allclose([torque.x, torque.y, torque.z], est.contacts[0].moment)

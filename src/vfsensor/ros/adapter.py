@@ -312,6 +312,7 @@ class OutputMessages:
         self.urdf_text = urdf_text if urdf_text is not None else Path(robot.urdf_path).read_text()
         self.chain = JointChain.from_urdf(self.urdf_text, robot.joint_names)
         self.base = robot.link_names[0]
+        self._fixed = _fixed_links(robot, self.base, self.chain)
         self.period = 1e9 / tf_rate if tf_rate > 0 else 0.0
         self.force_scale = force_scale
         self._next_view = -(2**63)
@@ -344,8 +345,9 @@ class OutputMessages:
             out.append((DETECTION, "diagnostic_msgs/msg/DiagnosticArray", self._detection(estimate, ns)))
         for k, c in enumerate(contacts, start=1):
             header = self._header(ns)
+            moment = np.zeros(3) if getattr(c, "moment", None) is None else c.moment  # about the point
             wrench = m("geometry_msgs/msg/Wrench", force=self._vector("geometry_msgs/msg/Vector3", c.force),
-                       torque=self._vector("geometry_msgs/msg/Vector3", np.zeros(3)))
+                       torque=self._vector("geometry_msgs/msg/Vector3", moment))
             out.append((contact_topic(k, "wrench"), "geometry_msgs/msg/WrenchStamped",
                         m("geometry_msgs/msg/WrenchStamped", header=header, wrench=wrench)))
             out.append((contact_topic(k, "point"), "geometry_msgs/msg/PointStamped",
@@ -408,8 +410,29 @@ class OutputMessages:
                           translation=self._vector("geometry_msgs/msg/Vector3", p),
                           rotation=m("geometry_msgs/msg/Quaternion", x=float(r[0]), y=float(r[1]),
                                      z=float(r[2]), w=float(r[3]))))
-            for parent, child, p, r in zip(self.chain.parents, self.chain.children, translations, quaternions)]
+            for parent, child, p, r in [*zip(self.chain.parents, self.chain.children, translations, quaternions),
+                                        *self._fixed]]
         return m("tf2_msgs/msg/TFMessage", transforms=transforms)
+
+
+def _fixed_links(robot: RobotModel, base: str, chain: JointChain) -> list[tuple[str, str, Array, Array]]:
+    """The fixed transforms /tf needs besides the movable joints': from the base frame, or a
+    joint's child link, to the next joint's parent link where the URDF has fixed joints
+    between them (UR5's world -> base_link), as (parent, child, translation [m], quaternion
+    x, y, z, w), from Pinocchio's frames (both links ride on the same joint)."""
+    import pinocchio as pin
+
+    out = []
+    for i, parent in enumerate(chain.parents):
+        before = base if i == 0 else chain.children[i - 1]
+        if parent == before or not (robot.pin.existFrame(before) and robot.pin.existFrame(parent)):
+            continue
+        a, b = (robot.pin.frames[robot.pin.getFrameId(name)] for name in (before, parent))
+        if a.parentJoint != b.parentJoint:
+            continue
+        T: pin.SE3 = a.placement.inverse() * b.placement
+        out.append((before, parent, np.array(T.translation), Rotation.from_matrix(T.rotation).as_quat()))
+    return out
 
 
 class SensorAdapter:
