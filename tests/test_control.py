@@ -574,3 +574,29 @@ if __name__ == "__main__":
     import sys
 
     figures(sys.argv[1] if len(sys.argv) > 1 else None)
+
+
+def test_a_given_point_drives_nothing_until_a_contact_is_declared() -> None:
+    """A point given with ``attach`` has its force estimated every tick, noise included: until
+    the detector declares a contact it is of kind "none" and the controller stays idle; a
+    push then drives it."""
+    from vfsensor.perception.surface import surface_samples
+    from vfsensor.sensor import VirtualForceSensor
+
+    robot = RobotModel("lwr4")
+    q = np.array([0.3, 0.7, -0.2, -1.3, 0.4, 0.9, 0.2])
+    state = robot.update(q, np.zeros(7))
+    local = surface_samples(robot, 0.02)[4][0]
+    point = state.to_world(4, local[len(local) // 2])  # on the link's surface
+    sensor = VirtualForceSensor(robot, gain=100.0)
+    sensor.attach(4, point)
+    controller = AdmittanceController(robot)
+    noise = np.random.default_rng(2).normal(0.0, 0.05, (200, 7))
+    push = state.contact_jacobian(4, point).T @ np.array([0.0, 15.0, 0.0])
+    for k in range(200):
+        est = sensor.update(1e-3 * k, q, state.gravity + noise[k] + (push if k >= 100 else 0.0), np.zeros(7))
+        command = controller.react(est, 1e-3)
+        if k < 100:
+            assert not est.contact and est.contacts[0].kind == "none"
+            assert not np.any(command), k
+    assert est.contact and est.contacts[0].kind == "intentional" and np.any(command)

@@ -195,7 +195,9 @@ class AdmittanceController:
         class, observability) and model state; see ``update``. Returns (n,) [rad/s]."""
         if estimate.state is None:  # the sensor has not updated its model yet
             return np.zeros(self.robot.n)
-        contacts = [ContactInput(c.link, c.point, c.force, c.kind, c.observable) for c in estimate.contacts]
+        # a given point is estimated every tick: it drives nothing until the detector declares a contact
+        contacts = [ContactInput(c.link, c.point, c.force, c.kind, c.observable)
+                    for c in estimate.contacts] if estimate.contact else []
         return self.update(estimate.t, estimate.state, contacts, dt)
 
     def update(self, t: float, state: ModelState, contacts: Sequence[ContactInput], dt: float) -> Array:

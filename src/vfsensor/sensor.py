@@ -56,7 +56,8 @@ class EstimatedContact:
         point: (3,) contact point [m], base frame.
         force: (3,) estimated force [N], base frame (only its observable part).
         force_std: (3,) standard deviation [N] of each force component.
-        kind: "intentional" or "collision".
+        kind: "intentional" or "collision"; "none" for a given point while the detector
+            declares no contact (its force is estimated every tick all the same).
         observed_dims: how many independent force directions at this point reach the
             residual (0..3). A force along a line through a spherical shoulder, say, does
             no work on any joint and is not seen: links 2 and 3 of the LWR see only 2.
@@ -603,7 +604,7 @@ class VirtualForceSensor:
         ``point_cov``: (k, 3, 3) force covariance [N^2] from the points' own uncertainty, if any. A force
         direction whose total std exceeds half the force scale is not counted as observed."""
         block = forces.block
-        kind = detection.kind if detection.kind != "none" else "intentional"
+        kind = detection.kind
         contacts = []
         full_rank = forces.rank == block * len(points)  # every block of the projector is the identity
         for k, (p, w) in enumerate(zip(points, world)):
