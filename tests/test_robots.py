@@ -75,6 +75,10 @@ def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel, caplog) -> N
     assert "vfsensor: panda: locked panda_finger_joint2=0 (not joints of the arm)" in said
     with pytest.raises(InputError, match=r"cannot lock finger.*movable joints of panda\.urdf are panda_joint1"):
         RobotModel("panda", lock={"finger": 0.0})
+    for value, said in ((np.nan, "finite and within its limits"), (0.5, r"within its limits \[0, 0\.04\]"),
+                        ("x", "must be a number")):
+        with pytest.raises(InputError, match=said):
+            RobotModel("panda", lock={"panda_finger_joint1": value})
 
 
 def test_package_uris_resolve_from_dirs_environment_and_parents(tmp_path: Path, monkeypatch, caplog) -> None:

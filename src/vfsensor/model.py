@@ -162,6 +162,17 @@ class RobotModel:
         if unknown:
             raise InputError(f"cannot lock {', '.join(unknown)}: the movable joints of {path.name} are "
                              f"{', '.join(movable) or 'none'}")
+        for name, value in lock.items():  # a finite position within the joint's limits
+            j = full.getJointId(name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"cannot lock {name} at {value!r}: the position must be a number") from None
+            lo, hi = (full.lowerPositionLimit[full.joints[j].idx_q], full.upperPositionLimit[full.joints[j].idx_q]) \
+                if full.joints[j].nq == 1 else (-np.inf, np.inf)
+            if not np.isfinite(v) or (lo < hi and not lo - 1e-9 <= v <= hi + 1e-9):
+                raise InputError(f"cannot lock {name} at {v}: the position must be finite and within its limits "
+                                 f"[{lo:g}, {hi:g}]")
         mimic = {str(j.get("name")) for j in root.findall("joint") if j.find("mimic") is not None}
 
         def arm_joint(j: int) -> bool:

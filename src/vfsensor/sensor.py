@@ -269,8 +269,10 @@ class VirtualForceSensor:
         self._last = np.zeros(self.robot.n)
 
     def tare(self, residuals: Any) -> None:
-        """Record the residual bias from (N, n) samples at rest with nothing touching (and,
-        unless ``residual_std`` was given, the residual noise per joint)."""
+        """Record the residual bias from (N, n) samples [Nm] at rest with nothing touching (and,
+        unless ``residual_std`` was given, the residual noise per joint). The samples are the
+        observer's own residual, bias included: ``Estimate.residual`` has the current bias
+        removed, so re-taring from it needs ``estimate.residual + sensor.detector.bias``."""
         self.detector.tare(residuals)
         if self._measure_std:
             # one level for all joints, the noisiest's: at rest the distal joints are far quieter
