@@ -137,7 +137,13 @@ def test_bad_arguments_are_vfsensor_errors() -> None:
     for make in (lambda: MomentumObserver("lwr4", gain="abc"), lambda: ContactDetector(7, threshold="x"),
                  lambda: JointFriction(viscous=np.nan), lambda: JointFriction(smoothing=0.0),
                  lambda: MomentumObserver("lwr4", friction=JointFriction(viscous=[1.0, 2.0])),
-                 lambda: VirtualForceSensor(None), lambda: VirtualForceSensor(123)):  # type: ignore[arg-type]
+                 lambda: VirtualForceSensor(None), lambda: VirtualForceSensor(123),  # type: ignore[arg-type]
+                 lambda: VirtualForceSensor("lwr4", detector="x"), lambda: VirtualForceSensor("lwr4", friction=0.1),
+                 lambda: VirtualForceSensor("lwr4", residual_std="x"),
+                 lambda: VirtualForceSensor("lwr4", max_distance="x"),
+                 lambda: VirtualForceSensor("lwr4", full_wrench="no"), lambda: VirtualForceSensor("lwr4").tare("abc"),
+                 lambda: ContactDetector(7).isolate(np.zeros(3)),
+                 lambda: RobotModel("lwr4").update(Q, np.zeros(7)).contact_jacobian(4, [0, 0, 0.5], part="angular")):
         with pytest.raises(VfsensorError):
             make()
     sensor = VirtualForceSensor("lwr4")

@@ -134,7 +134,11 @@ class ContactDetector:
             residuals: (N, n) residual samples [Nm]; their mean is subtracted from now on,
                 their standard deviation sets the automatic isolation levels.
         """
-        arr = np.asarray(residuals, dtype=float)
+        try:
+            arr = np.asarray(residuals, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"tare needs (N, {self.n}) numeric residual samples, got {type(residuals).__name__}") \
+                from None
         if arr.ndim == 1:
             arr = arr[None, :]
         if arr.ndim != 2 or arr.shape[1] != self.n or arr.shape[0] == 0:
@@ -173,6 +177,8 @@ class ContactDetector:
         """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
         distal joint with a significant residual), or None when r is all zero."""
         values, levels = np.asarray(r, dtype=float).tolist(), self._levels  # a few floats: cheaper in Python
+        if len(values) != len(levels):
+            raise InputError(f"isolate needs the ({len(levels)},) residual, got shape {np.shape(r)}")
         for j in range(len(values) - 1, -1, -1):
             if abs(values[j]) > levels[j]:
                 return j + 1

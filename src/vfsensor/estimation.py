@@ -48,7 +48,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import vector
+from vfsensor._checks import scalar, vector
 from vfsensor.errors import InputError
 from vfsensor.model import ModelState
 
@@ -312,7 +312,10 @@ def _residual_var(residual_std: Any, n: int) -> Array | float:
         if not residual_std >= 0 or not np.isfinite(residual_std):
             raise InputError(f"residual_std must be a finite number >= 0 [Nm], got {residual_std!r}")
         return float(residual_std) ** 2
-    std = np.asarray(residual_std, dtype=float)
+    try:
+        std = np.asarray(residual_std, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"residual_std must be a number or (n,) numbers >= 0 [Nm], got {residual_std!r}") from None
     if std.ndim == 0:
         std = np.full(n, float(std))
     std = vector(std, n, "residual_std")
@@ -342,8 +345,7 @@ class ForceEstimator:
         rule = _DEFAULT_RULE if damping is None else damping
         if not isinstance(rule, DampingRule):
             raise InputError(f"damping must be a DampingRule or None, got {damping!r}")
-        if not (np.isfinite(force_scale) and force_scale > 0):
-            raise InputError(f"force_scale must be a finite number > 0 [N], got {force_scale!r}")
+        force_scale = scalar(force_scale, "force_scale [N]", 0.0, strict=True)
         self.method, self.rule, self.full_wrench = method, rule, bool(full_wrench)
         self.var = var = _residual_var(residual_std, n)
         sigma = math.sqrt(var) if isinstance(var, float) else float(np.sqrt(np.max(var)))

@@ -433,6 +433,8 @@ class ModelState:
 
         Returns J_L,c (3, n) for ``part="linear"``, or J_c (6, n) (linear rows, then angular).
         """
+        if part not in ("linear", "full"):
+            raise InputError(f"part must be 'linear' or 'full', got {part!r}")
         J = self.point_jacobian(self.robot.link_index(link), vector(point, 3, "contact point"))
         return J[:3] if part == "linear" else J
 

@@ -69,6 +69,8 @@ class MomentumObserver:
                  friction: JointFriction | None = None) -> None:
         self.robot = RobotModel.load(robot)
         self.gain = gain
+        if friction is not None and not isinstance(friction, JointFriction):
+            raise InputError(f"friction must be a JointFriction (viscous, coulomb) or None, got {friction!r}")
         if friction is not None:
             for name in ("viscous", "coulomb"):
                 if np.ndim(getattr(friction, name)) == 1 and np.size(getattr(friction, name)) != self.robot.n:
