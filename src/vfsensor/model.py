@@ -259,8 +259,8 @@ class RobotModel:
             if link in self._carrier:  # fixed to an arm link (a hand, a tool flange): that link
                 if not fixed:
                     carrier = self._carrier[link]
-                    raise UnknownLinkError(f"link {link!r} is fixed to link {carrier} ({self.link_names[carrier]}): "
-                                           f"give the coordinates in that link's frame, and that link")
+                    raise UnknownLinkError(f"link {link!r} is fixed to link {carrier} ({self.link_names[carrier]}), "
+                                           f"whose frame is not its own: use that link and its frame here")
                 return self._carrier[link]
         raise UnknownLinkError(f"unknown link {link!r} for robot {self.name}: valid links are "
                                f"1..{self.n} or {', '.join(self.link_names[1:])} (or a link fixed to one)")
