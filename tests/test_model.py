@@ -142,7 +142,7 @@ def test_link_indices_out_of_range_are_errors_not_crashes(lwr4: RobotModel) -> N
     state = lwr4.update(np.zeros(7), np.zeros(7))
     for call in (lambda: state.jacobian(8), lambda: state.jacobian(-1), lambda: state.frame(-1),
                  lambda: state.link_point(9, np.zeros(3)), lambda: state.link_point_jacobian(9, np.zeros(3)),
-                 lambda: state.link_point_jacobian(True, np.zeros(3))):
+                 lambda: state.link_point_jacobian("lwr_link_4", np.zeros(3))):
         with pytest.raises(UnknownLinkError, match=r"index 0\.\.7"):
             call()
     with pytest.raises(InputError, match=r"shape \(3,\)"):

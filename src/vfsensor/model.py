@@ -366,6 +366,8 @@ class ModelState:
         """``link`` as a link index 0..n (0 = base), or UnknownLinkError (Pinocchio would read
         past its arrays)."""
         n = self.robot.n
+        if type(link) is int and 0 <= link <= n:  # (every tick: the plain case first)
+            return link
         if isinstance(link, (int, np.integer)) and not isinstance(link, bool) and 0 <= int(link) <= n:
             return int(link)
         raise UnknownLinkError(f"link must be an index 0..{n} (0 = the base) of robot {self.robot.name}, got "
@@ -447,24 +449,31 @@ class ModelState:
     def link_point(self, link: int, local: Array) -> Array:
         """A point (3,) float array [m] given in the frame of link ``link`` (a valid index), in
         the base frame."""
-        if type(local) is not np.ndarray or local.shape != (3,):
-            local = vector(local, 3, "point")
-        frame = self._frames.get(link)
-        if frame is not None:
-            return frame[0] @ local + frame[1]
-        link = self._index(link)
-        self._kinematics()
-        return self.robot.data.oMi[link].act(local)  # one call: no frame taken out for it
+        try:  # (the checks only when it fails: this runs every tick)
+            frame = self._frames.get(link)
+            if frame is not None:
+                return frame[0] @ local + frame[1]
+            if link < 0:  # (Pinocchio's vector would count from its end)
+                raise IndexError(link)
+            self._kinematics()
+            return self.robot.data.oMi[link].act(local)  # one call: no frame taken out for it
+        except (TypeError, ValueError, IndexError):
+            return self.link_point(self._index(link), vector(local, 3, "point"))
 
     def link_point_jacobian(self, link: int, local: Array) -> Array:
         """``point_jacobian`` of a point (3,) float array [m] given in the frame of link ``link``
         (Pinocchio's frame Jacobian at the point's placement on the link)."""
-        if type(link) is not int or not 0 <= link <= self.robot.n:
-            link = self._index(link)
-        if type(local) is not np.ndarray or local.shape != (3,) or local.dtype != np.float64:
-            local = vector(local, 3, "point")
-        self._kinematics()
         robot = self.robot
+        try:  # (the checks only when it fails: this runs every tick)
+            if link < 0:
+                raise IndexError(link)
+            self._kinematics()
+            robot._placement.translation = local
+            return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
+                                        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        except (TypeError, ValueError, IndexError, OverflowError):
+            link, local = self._index(link), vector(local, 3, "point")
+        self._kinematics()
         robot._placement.translation = local
         return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
