@@ -12,7 +12,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from scipy.spatial.transform import Rotation
 
-from vfsensor.errors import LogFormatError, OutputError
+from vfsensor.errors import InputError, LogFormatError, OutputError
 from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, read_bag, rosbags_factory, write_joint_states
 from vfsensor.io.log import Log, read_log
 from vfsensor.io.table import read_table, write_table
@@ -304,6 +304,15 @@ def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_l
     assert [p.name for p in logs.iterdir()] == ["run.csv"] and (logs / "run.csv").read_bytes() == before
     assert main(["residual", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 1
     assert "holds the input" not in capsys.readouterr().err  # a missing input is held by no folder
+
+
+def test_a_joint_state_bag_of_nan_is_refused_before_it_is_written(tmp_path: Path, lwr4: RobotModel,
+                                                                   csv_log: Log) -> None:
+    q = csv_log.q[:5].copy()
+    q[3, 2] = np.nan
+    with pytest.raises(InputError, match="q has NaN or infinite values \\(first at sample 3\\)"):
+        write_joint_states(tmp_path / "b", csv_log.t[:5], lwr4.joint_names, q, csv_log.tau[:5], None)
+    assert not (tmp_path / "b").exists()
 
 
 def test_csv_written_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -> None:

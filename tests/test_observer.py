@@ -142,6 +142,11 @@ def test_bad_samples_are_refused() -> None:
         observer.update(0.001, np.zeros(6), np.zeros(7))
     with pytest.raises(InputError, match="> 0"):
         MomentumObserver("lwr4", -1.0)
+    with pytest.raises(InputError, match="must be real numbers, got booleans"):
+        observer.update(0.002, np.zeros(7, dtype=bool), np.zeros(7))
+    with pytest.raises(InputError, match="one row per sample, got 3, 2, 3"):
+        observer.run(np.arange(3) * 1e-3, np.zeros((2, 7)), np.zeros((3, 7)))
+    assert observer.run([], np.zeros((0, 7)), np.zeros((0, 7))).shape == (0, 7)
 
 
 @pytest.mark.parametrize("friction", [None, JointFriction(viscous=0.4, coulomb=0.2)])

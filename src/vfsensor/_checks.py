@@ -16,12 +16,13 @@ def vector(value: Any, size: int, name: str, finite: bool = True) -> NDArray[np.
     False), or raise InputError."""
     try:
         raw = np.asarray(value)
-        real = raw.dtype.kind != "c"  # (NumPy would drop the imaginary part with a warning)
+        real = raw.dtype.kind not in "cb"  # (NumPy would drop the imaginary part with a warning)
         arr = raw.astype(float, copy=False) if real else raw
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {value!r}") from exc
     if not real:
-        raise InputError(f"{name} must be real, got complex values {value!r}")
+        kind = "booleans" if raw.dtype.kind == "b" else "complex values"
+        raise InputError(f"{name} must be real numbers, got {kind} {value!r}")
     if arr.shape != (size,):
         raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
     if finite and not all_finite(arr):

@@ -193,5 +193,8 @@ class MomentumObserver:
 
         self.reset()
         dq_rows = [None] * len(t) if dq is None else dq
-        return np.array([self.update(t[k], q[k], tau[k], dq_rows[k])
-                         for k in bar(range(len(t)), "residual", progress)])
+        if not len(t) == len(q) == len(tau) == len(dq_rows):
+            raise InputError(f"t, q, tau (and dq) must have one row per sample, got {len(t)}, {len(q)}, {len(tau)}"
+                             + ("" if dq is None else f", {len(dq_rows)}"))
+        rows = [self.update(t[k], q[k], tau[k], dq_rows[k]) for k in bar(range(len(t)), "residual", progress)]
+        return np.array(rows).reshape(len(rows), self.robot.n)

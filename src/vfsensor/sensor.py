@@ -318,7 +318,7 @@ class VirtualForceSensor:
             t: time [s], strictly increasing; q: (n,) [rad]; tau: (n,) applied torque [Nm];
             dq: (n,) [rad/s] or None to derive it from q.
             depth: (H, W) depth image [m] from the camera, when a new frame arrived.
-            hands: (k, 3) tracked hand positions [m], base frame, when the tracker gave them
+            hands: (k, 3) tracked hand positions [m] (one hand: (3,) too), base frame, when the tracker gave them
                 (rows of NaN: hands the tracker lost).
 
         Raises:
