@@ -150,8 +150,9 @@ def test_bad_arguments_are_vfsensor_errors() -> None:
     for q in (Q + 1e-3j, [0j] * 7):  # NumPy would drop the imaginary part
         with pytest.raises(InputError, match="must be real"):
             sensor.update(0.0, q, np.zeros(7), np.zeros(7))
-    with pytest.raises(InputError, match="must be real"):
-        sensor.update_many([0.0, 0.001], np.tile(Q + 1e-3j, (2, 1)), np.zeros((2, 7)))
+    for block in (np.tile(Q + 1e-3j, (2, 1)), np.zeros((2, 7), dtype=bool)):  # as update refuses them
+        with pytest.raises(InputError, match="must be real"):
+            sensor.update_many([0.0, 0.001], block, np.zeros((2, 7)))
     with pytest.raises(InputError, match="must be numeric"):  # a ragged list, as before
         sensor.update(0.0, [0, 0, 0, 0, 0, 0, [0, 1]], np.zeros(7), np.zeros(7))
     with pytest.raises(InputError, match="time stamp"):

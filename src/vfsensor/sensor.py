@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import scalar, vector
+from vfsensor._checks import real_array, scalar, vector
 from vfsensor.detection import NO_CONTACT, ContactDetector, Detection
 from vfsensor.errors import InputError, VfsensorWarning
 from vfsensor.estimation import ForceEstimate, ForceEstimator, _identity
@@ -765,14 +765,7 @@ def _eigh(S: Array) -> tuple[Array, Array]:
 
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
     """``value`` as an (rows, n) float array (maybe the caller's own), or InputError."""
-    try:
-        raw = np.asarray(value)
-        real = raw.dtype.kind != "c"  # (NumPy would drop the imaginary part with a warning)
-        arr = raw.astype(float, copy=False) if real else raw
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
-    if not real:
-        raise InputError(f"{name} must be real, got complex values")
+    arr = real_array(value, name, type(value).__name__)
     if arr.shape != (rows, n):
         raise InputError(f"{name} must have shape ({rows}, {n}) for {rows} time stamps, got {arr.shape}")
     return arr
