@@ -189,7 +189,6 @@ class VirtualForceSensor:
         for name, flag in (("full_wrench", full_wrench), ("locate", locate), ("cross_check", cross_check)):
             if not isinstance(flag, (bool, np.bool_)):
                 raise InputError(f"{name} must be True or False, got {flag!r}")
-        max_distance = scalar(max_distance, "max_distance [m]", 0.0, strict=True)
         self.detector = detector or ContactDetector(self.robot.n)
         if self.detector.n != self.robot.n:
             raise InputError(f"the detector is for {self.detector.n} joints, robot {self.robot.name} has "

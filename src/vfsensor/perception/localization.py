@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor.errors import InputError
+from vfsensor._checks import scalar
 from vfsensor.model import RobotModel
 from vfsensor.perception.surface import RobotSurface, check_points, sample_surface
 
@@ -57,9 +57,7 @@ class ContactLocalizer:
     """
 
     def __init__(self, robot: RobotModel, max_distance: float = 0.05, surface: RobotSurface | None = None) -> None:
-        if not np.isfinite(max_distance) or max_distance <= 0:
-            raise InputError(f"max_distance must be > 0 m, got {max_distance}")
-        self.robot, self.max_distance = robot, float(max_distance)
+        self.robot, self.max_distance = robot, scalar(max_distance, "max_distance [m]", 0.0, strict=True)
         self.surface = surface or RobotSurface(robot)
 
     def locate(self, q: Any, hands: Any, placements: tuple[Array, Array] | None = None) -> list[LocatedContact]:
