@@ -472,11 +472,7 @@ class ModelState:
             return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         except (TypeError, ValueError, IndexError, OverflowError):
-            link, local = self._index(link), vector(local, 3, "point")
-        self._kinematics()
-        robot._placement.translation = local
-        return pin.getFrameJacobian(robot.pin, robot.data, link, robot._placement,
-                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            return self.link_point_jacobian(self._index(link), vector(local, 3, "point"))
 
 
 def lever_jacobian(J: Array, lever: Array) -> Array:
