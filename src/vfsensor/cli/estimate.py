@@ -84,6 +84,7 @@ def parse_contact(text: str, robot: RobotModel) -> tuple[int, Any]:
 def run(args: argparse.Namespace) -> None:
     import numpy as np
 
+    from vfsensor._checks import scalar
     from vfsensor.detection import ContactDetector
     from vfsensor.model import RobotModel
 
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> None:
     sensor = make_sensor(args, robot, detector=detector, residual_std=std, full_wrench=args.full_wrench,
                          method=args.method, force_scale=args.force_scale, camera=camera, cross_check=seeing,
                          locate=seeing or args.localize == "residual",
-                         contact_friction=_friction(args.contact_friction))
+                         contact_friction=scalar(args.contact_friction, "--contact-friction", 0.0))
     for link, point in contacts:
         sensor.attach(link, point)
     # a slot per contact the sensor can report: the camera's two hands, the residual's one or two points
@@ -131,9 +132,3 @@ def _frames(args: argparse.Namespace, robot: RobotModel) -> tuple[Any, Any]:
     tracked = rec.hands
     return rec.camera, ((float(rec.t[i]), rec.depth(i), None if tracked is None else tracked[i])
                         for i in range(len(rec)))
-
-
-def _friction(value: float) -> float:
-    from vfsensor._checks import scalar
-
-    return scalar(value, "--contact-friction", 0.0)
