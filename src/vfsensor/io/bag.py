@@ -264,9 +264,9 @@ def write_joint_states(path: str | Path, t: Any, joint_names: list[str], q: Any,
     for name, a in arrays.items():
         if a.shape != (t.size, m):
             raise InputError(f"{name} must be ({t.size}, {m}) for {t.size} samples of {m} joints, got {a.shape}")
-        if not np.all(np.isfinite(a)):  # (a bag that read_bag would then refuse)
-            raise InputError(f"{name} has NaN or infinite values (first at sample "
-                             f"{int(np.argmax(~np.isfinite(a).all(axis=1)))})")
+        bad = ~np.isfinite(a).all(axis=1)  # (a bag that read_bag would then refuse)
+        if bad.any():
+            raise InputError(f"{name} has NaN or infinite values (first at sample {int(np.argmax(bad))})")
     check_time(t, "write_joint_states", first_line=None)
     if t.size and t[0] < 0:
         raise InputError(f"bag time stamps must be >= 0 s, got t[0] = {t[0]}")
