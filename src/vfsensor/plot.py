@@ -237,9 +237,9 @@ def save_plot(result_path: str | Path, out: str | Path | None = None, title: str
         if result_path.is_dir() else result_path.with_suffix(".png")
     if scene is not None and not result_path.exists():
         raise LogFormatError(f"result not found: {result_path}")
-    import matplotlib.figure
+    from matplotlib.backend_bases import FigureCanvasBase
 
-    kinds = matplotlib.figure.Figure().canvas.get_supported_filetypes()
+    kinds = FigureCanvasBase.get_supported_filetypes()
     if out.suffix[1:].lower() not in kinds:
         raise OutputError(f"figure {out} must end in one of {', '.join('.' + k for k in sorted(kinds))}")
     refuse_overwriting_inputs(out, [result_path])
