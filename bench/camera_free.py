@@ -345,8 +345,11 @@ def _host(cases: list[dict[str, Any]]) -> dict[str, list[float]]:
     work, about the median call's length, run right after every call (all pushes but the
     first, on which it is sized): its maximum is what the host alone adds to a call of that
     length in the same moments."""
-    return {k: [1e6 * float(np.median(v)), 1e6 * float(np.percentile(v, 99)), 1e6 * float(np.max(v))]
-            for k in ("time", "cpu") for v in [[x for c in cases for x in c.get("host", {}).get(k, [])]]}
+    return {k: _median_p99_max_us([x for c in cases for x in c.get("host", {}).get(k, [])]) for k in ("time", "cpu")}
+
+
+def _median_p99_max_us(seconds: list[float]) -> list[float]:
+    return [1e6 * float(np.median(seconds)), 1e6 * float(np.percentile(seconds, 99)), 1e6 * float(np.max(seconds))]
 
 
 def _stats(values: list[float]) -> list[float]:
@@ -378,12 +381,10 @@ def summarize(cases: list[dict[str, Any]]) -> dict[str, Any]:
     ticks = [t for c in cases for t in c.get("tick_times", [])]
     firsts = [t for c in cases for t in c.get("first_times", [])]
     cpu = [t for c in cases for t in c.get("cpu", [])]
-    table["time_update_us"] = [1e6 * float(np.median(times)), 1e6 * float(np.percentile(times, 99)),
-                               1e6 * float(np.max(times))]
+    table["time_update_us"] = _median_p99_max_us(times)
     # the thread's CPU time: without the waits for the machine's other threads (the
     # hypervisor's pauses of the virtual CPU still count: the guest does not see them)
-    table["cpu_update_us"] = [1e6 * float(np.median(cpu)), 1e6 * float(np.percentile(cpu, 99)),
-                              1e6 * float(np.max(cpu))]
+    table["cpu_update_us"] = _median_p99_max_us(cpu)
     table["time_first_call_us"] = [1e6 * float(np.median(firsts)), 1e6 * float(np.max(firsts))]
     first_cpu = [c["first_cpu"] for c in cases if "first_cpu" in c]
     table["cpu_first_call_us"] = [1e6 * float(np.median(first_cpu)), 1e6 * float(np.max(first_cpu))]
