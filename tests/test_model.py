@@ -163,3 +163,19 @@ def test_the_models_own_calls_leave_live_states_right(lwr4: RobotModel) -> None:
         other(rng.uniform(-1, 1, 7))
         np.testing.assert_allclose(state.link_point_jacobian(5, local), J, atol=1e-15)
         np.testing.assert_allclose(state.link_point(5, local), p, atol=1e-15)
+
+
+class _Loud(np.ndarray):
+    """An array that fails when formatted."""
+
+    def __repr__(self) -> str:
+        raise AssertionError("formatted")
+
+
+def test_a_valid_vector_is_checked_without_formatting_it(robot: RobotModel) -> None:
+    # an array's repr costs more than a whole tick: the checks format a value only to refuse it
+    q = np.zeros(robot.n).view(_Loud)
+    robot.update(q, q)
+    bad = np.zeros(robot.n, dtype=complex).view(_Loud)
+    with pytest.raises(AssertionError, match="formatted"):
+        robot.check_q(bad)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -11,26 +12,27 @@ from numpy.typing import NDArray
 from vfsensor.errors import InputError
 
 
-def real_array(value: Any, name: str, shown: str) -> NDArray[np.float64]:
-    """``value`` as a float array of any shape, or InputError naming ``name`` (``shown``: the
-    value as the message gives it): not numbers, booleans and complex values are refused
-    (NumPy would take booleans as 0/1 and drop an imaginary part with a warning)."""
+def real_array(value: Any, name: str, show: Callable[[Any], str] = repr) -> NDArray[np.float64]:
+    """``value`` as a float array of any shape, or InputError naming ``name`` (``show``: how the
+    message gives the value, called only then: an array's repr costs tens of microseconds):
+    not numbers, booleans and complex values are refused (NumPy would take booleans as 0/1
+    and drop an imaginary part with a warning)."""
     try:
         raw = np.asarray(value)
         real = raw.dtype.kind not in "cb"
         arr = raw.astype(float, copy=False) if real else raw
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {shown}") from exc
+        raise InputError(f"{name} must be numeric, got {show(value)}") from exc
     if not real:
         kind = "booleans" if raw.dtype.kind == "b" else "complex values"
-        raise InputError(f"{name} must be real numbers, got {kind} {shown}")
+        raise InputError(f"{name} must be real numbers, got {kind} {show(value)}")
     return arr
 
 
 def vector(value: Any, size: int, name: str, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float vector of ``size`` entries (finite unless ``finite`` is
     False), or raise InputError."""
-    arr = real_array(value, name, repr(value))
+    arr = real_array(value, name)
     if arr.shape != (size,):
         raise InputError(f"{name} must have shape ({size},), got {arr.shape}")
     if finite and not all_finite(arr):

@@ -764,7 +764,7 @@ def _eigh(S: Array) -> tuple[Array, Array]:
 
 def _block(value: Any, name: str, rows: int, n: int) -> Array:
     """``value`` as an (rows, n) float array (maybe the caller's own), or InputError."""
-    arr = real_array(value, name, type(value).__name__)
+    arr = real_array(value, name, lambda v: type(v).__name__)
     if arr.shape != (rows, n):
         raise InputError(f"{name} must have shape ({rows}, {n}) for {rows} time stamps, got {arr.shape}")
     return arr
