@@ -369,11 +369,12 @@ def test_no_phantom_force_where_the_residual_cannot_place_the_push() -> None:
 
 
 def test_a_spread_that_shrinks_step_by_step_does_not_shrink_the_force_uncertainty_with_it() -> None:
-    """At the tick of ``push-link4`` where the point sits near a singular Jacobian (2.457 s), the
-    force's change over a point's spread is far from linear in the spread: a spread that shrinks
-    from 15 cm to 12 mm by 0.6 a tick, its change scaled down each tick, ended a hundred times
-    under the variance measured at 12 mm directly (how a 0.75 kN phantom hid behind a 12 N
-    std). Kept, and measured anew whenever the spread halves, it stays within 4x."""
+    """At a tick of ``push-link4`` (2.457 s) and a point of link 4 near a singular Jacobian (where
+    the camera-free search once put the contact at that tick), the force's change over a point's
+    spread is far from linear in the spread: a spread that shrinks from 15 cm to 12 mm by 0.6 a
+    tick, its change scaled down each tick, ended a hundred times under the variance measured
+    at 12 mm directly (how a 0.75 kN phantom hid behind a 12 N std). Kept, and measured anew
+    whenever the spread halves, it stays within 4x."""
     from vfsensor.sensor import _Point
     from vfsensor.sim.scenarios import scenario
 
@@ -384,14 +385,15 @@ def test_a_spread_that_shrinks_step_by_step_does_not_shrink_the_force_uncertaint
         estimate = sensor.update(t[k], q[k], tau[k], dq[k])
         if t[k] >= 2.456 and estimate.contacts:
             break
-    c, state, r = estimate.contacts[0], estimate.state, estimate.residual
-    local = state.to_local(c.link, c.point)
+    state, r = estimate.state, estimate.residual
+    link, local = 4, np.array([0.0561, -0.0325, 0.0057])  # [m], link 4's frame
+    point = state.to_world(link, local)
 
     def covariance(spreads: list[float]) -> np.ndarray:
         fresh = VirtualForceSensor("lwr4", gain=50.0)
-        at = fresh._estimator.estimate(state, r, [c.link], [c.point]).forces
+        at = fresh._estimator.estimate(state, r, [link], [point]).forces
         for spread in spreads:
-            var = fresh._point_covariance(state, r, [_Point(c.link, local, "residual", spread)], [c.point], at)
+            var = fresh._point_covariance(state, r, [_Point(link, local, "residual", spread)], [point], at)
         return var[0]
 
     spreads = [0.15 * 0.6**j for j in range(6)]

@@ -777,7 +777,7 @@ class ResidualLocalizer:
             self._units += len(sel) // 2
             yield
         self._upto[idx] = self._count
-        self._units += T * len(idx) // 100  # the gather of the window's costs
+        self._units += OVERHEAD // 2 + T * len(idx) // 100  # the gather of the window's costs
         return self._fine_cost[idx, :T].mean(axis=1)
 
     def _seeds(self, cost: Array) -> list[int]:
@@ -821,22 +821,26 @@ class ResidualLocalizer:
         self._units += BOOKKEEPING
         yield
         for link, p0, d in lines:
+            found += self._entry(link, p0, d)
             self._units += BOOKKEEPING // 2
             yield
-            span = self.fine.spans.get(link)
-            if span is None:
-                continue
-            local, inward = self.fine.local[span], self.fine.frame[span, 0]
-            along = local @ d
-            # squared distance to the line (p0 is its foot from the link origin: p0 . d = 0)
-            off = self._square_norms[span] - 2 * (local @ p0) + p0 @ p0 - along * along
-            off[inward @ d < ENTRY] = np.inf
-            k = int(np.argmin(off))
-            if not off[k] <= self.spacing**2:
-                continue
-            x, normal = local[k] - p0, inward[k]  # the line's crossing of the sample's tangent plane
-            found.append(self.fine.take([span.start + k]).moved((d * float(x @ normal) / float(d @ normal) - x)[None]))
         return found
+
+    def _entry(self, link: int, p0: Array, d: Array) -> list[_Points]:
+        """Where the line p0 + s d (link frame) enters ``link`` (``_line_points``): [] or [point]."""
+        span = self.fine.spans.get(link)
+        if span is None:
+            return []
+        local, inward = self.fine.local[span], self.fine.frame[span, 0]
+        along = local @ d
+        # squared distance to the line (p0 is its foot from the link origin: p0 . d = 0)
+        off = self._square_norms[span] - 2 * (local @ p0) + p0 @ p0 - along * along
+        off[inward @ d < ENTRY] = np.inf
+        k = int(np.argmin(off))
+        if not off[k] <= self.spacing**2:
+            return []
+        x, normal = local[k] - p0, inward[k]  # the line's crossing of the sample's tangent plane
+        return [self.fine.take([span.start + k]).moved((d * float(x @ normal) / float(d @ normal) - x)[None])]
 
     def _world(self, pts: _Points, idx: Any) -> Array:
         tick = self._ticks[-1]
@@ -876,7 +880,7 @@ class ResidualLocalizer:
                 best, best_cost = pt, cost
         yield
         # every evaluated point, coarse and fine: those as good as the best within the noise
-        point, cost, spread = self._centre(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
+        point, cost, spread = yield from self._centre(best, best_cost, coarse, fine_idx, fine_cost, 3, seeds)
         self._units += BOOKKEEPING
         dof = max(self.robot.n - 3, 1)
         threshold = dof + EXPLAINED_SIGMAS * np.sqrt(2 * dof)
@@ -893,8 +897,8 @@ class ResidualLocalizer:
             self._pair_state = None
         self._result, self._cost, self._fit, self._explained = outcome
 
-    def _centre(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp],
-                fine_cost: Array, unknowns: int, seeds: list[int]) -> tuple[_Points, float, float]:
+    def _centre(self, best: _Points, best_cost: float, coarse: Array, fine_idx: NDArray[np.intp], fine_cost: Array,
+                unknowns: int, seeds: list[int]) -> Generator[None, None, tuple[_Points, float, float]]:
         """The point to report, its mean cost and its spread [m] (see the module doc), from the
         scored points that fit as well as ``best`` within the noise (``_margin``). Around the
         seeds the fine samples decide; elsewhere a coarse point stands for the patch around it:
@@ -914,6 +918,8 @@ class ResidualLocalizer:
             fits[self._patches[s]] = False
         coarse_fit, fine_fit = np.flatnonzero(fits), fine_cost <= margin
         fine_fit_idx = fine_idx[fine_fit]
+        self._units += BOOKKEEPING // 2
+        yield
         # the best, then the coarse and the fine points that fit: where, how well, how much surface
         world = np.vstack([self._world(best, [0]), self._world(self.coarse, coarse_fit),
                            self._world(self.fine, fine_fit_idx)])
