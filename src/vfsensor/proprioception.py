@@ -199,9 +199,10 @@ class _Points:
     """Candidate points in link frames (sorted by link), with their frames (inward normal and
     tangents: the friction cone's axes) and the features that turn a tick into the point's
     normal matrix and b in its own frame: phi (quadratic features of the point: the link-frame
-    matrix is phi @ P), O (its rotation into the point frame) and Y (b = Y @ g)."""
+    matrix is phi @ P), O (its rotation into the point frame) and Y (b = Y @ g), views of one
+    (M, 64) array ``features`` (a subset is one gather)."""
 
-    def __init__(self, link: Any, local: Any, frame: Any, features: tuple[Array, Array, Array] | None = None) -> None:
+    def __init__(self, link: Any, local: Any, frame: Any, features: Array | None = None) -> None:
         self.link, self.local, self.frame = np.asarray(link, dtype=np.intp), np.asarray(local, float), frame
         if features is None:
             order = np.argsort(self.link, kind="stable")
@@ -214,8 +215,9 @@ class _Points:
             O = a[:, :, i] * c[:, :, j] + np.where(np.array(i) != np.array(j), a[:, :, j] * c[:, :, i], 0.0)
             # b = g_v + g_w x c, so r_a . b = [r_a, c x r_a] . g
             Y = np.concatenate([self.frame, np.cross(self.local[:, None, :], self.frame)], axis=2)
-            features = (phi, O, Y)
-        self.phi, self.O, self.Y = features
+            features = _pack(phi, O, Y)
+        self.features = features
+        self.phi, self.O, self.Y = _unpack(features)
         self._spans: dict[int, slice] | None = None
 
     @property
@@ -242,20 +244,30 @@ class _Points:
         Y[:, :, :3] = self.frame[0]
         # the lever block, row a: (c x r_a)^T = (S(c) r_a)^T = -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
         Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
-        return _Points(np.repeat(self.link[:1], m), local, frame, (phi, np.repeat(self.O[:1], m, axis=0), Y))
+        return _Points(np.repeat(self.link[:1], m), local, frame, _pack(phi, np.broadcast_to(self.O[:1], (m, 6, 6)), Y))
 
     @staticmethod
     def concat(parts: list[_Points]) -> _Points:
         """The points of ``parts`` one after the other (sorted by link if they are)."""
         return _Points(np.concatenate([p.link for p in parts]), np.concatenate([p.local for p in parts]),
-                       np.concatenate([p.frame for p in parts]),
-                       (np.concatenate([p.phi for p in parts]), np.concatenate([p.O for p in parts]),
-                        np.concatenate([p.Y for p in parts])))
+                       np.concatenate([p.frame for p in parts]), np.concatenate([p.features for p in parts]))
 
     def take(self, idx: Any) -> _Points:
         """A subset (indices in increasing order keep it sorted by link)."""
         idx = np.asarray(idx, dtype=np.intp)
-        return _Points(self.link[idx], self.local[idx], self.frame[idx], (self.phi[idx], self.O[idx], self.Y[idx]))
+        return _Points(self.link[idx], self.local[idx], self.frame[idx], self.features[idx])
+
+
+def _pack(phi: Array, O: Array, Y: Array) -> Array:
+    """(M, 64) features from phi (M, 10), O (M, 6, 6) and Y (M, 3, 6)."""
+    out = np.empty((len(phi), 64))
+    out[:, :10], out[:, 10:46], out[:, 46:] = phi, O.reshape(-1, 36), Y.reshape(-1, 18)
+    return out
+
+
+def _unpack(features: Array) -> tuple[Array, Array, Array]:
+    """Views phi (M, 10), O (M, 6, 6), Y (M, 3, 6) of (M, 64) features."""
+    return features[:, :10], features[:, 10:46].reshape(-1, 6, 6), features[:, 46:].reshape(-1, 3, 6)
 
 
 _E = np.array([[[0.0, 0, 0], [0, 0, -1], [0, 1, 0]], [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
@@ -587,8 +599,8 @@ class ResidualLocalizer:
         links (each point takes its link's P and g)."""
         P, g, rr, first = stack
         T = len(rr)
-        link, phi, O, Y = ((pts.link, pts.phi, pts.O, pts.Y) if idx is None
-                           else (pts.link[idx], pts.phi[idx], pts.O[idx], pts.Y[idx]))
+        link, (phi, O, Y) = ((pts.link, (pts.phi, pts.O, pts.Y)) if idx is None
+                             else (pts.link[idx], _unpack(pts.features[idx])))  # one gather of the features
         M = len(link)
         if not M:
             return np.zeros((T, 0))
