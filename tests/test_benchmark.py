@@ -24,3 +24,19 @@ def test_every_tick_is_timed_beside_its_floor_and_the_host_baseline_beside_the_r
 def test_a_run_of_one_block_still_has_its_host_baseline() -> None:
     fig = tick_figures(ticks=40)
     assert 0 < fig["host_median_us"] <= fig["host_max_us"]
+
+
+def test_the_host_pause_bench_measures_its_two_figures() -> None:
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import host
+
+    fig = host.main(["--seconds", "0.8"])
+    assert all(fig[f"pauses_over_{t:g}_ms_per_min"] >= 0 for t in host.THRESHOLDS_MS)
+    assert fig["pauses_over_0.1_ms_per_min"] >= fig["pauses_over_1_ms_per_min"]
+    for length in (100, 300):  # each computation sized to its length, its maximum at least its median
+        median = fig[f"fixed_{length}us_median_us"]
+        assert 0.3 < median / length < 3.0
+        assert median <= fig[f"fixed_{length}us_p99_us"] <= fig[f"fixed_{length}us_max_us"]
