@@ -15,7 +15,8 @@ def test_every_tick_is_timed_beside_its_floor_and_the_host_baseline_beside_the_r
         assert ratio > 1.0, name  # a tick does at least the floor's Pinocchio calls
     assert fig["tick_residual_max_us"] >= fig["tick_residual_p99_us"]
     # a contact located from the residual searches on every tick: several times a carried one
-    assert fig["tick_residual_us"] > 2 * fig["tick_contact_us"]
+    # (each against its own floor: the host's speed drifts between the cases)
+    assert fig["tick_residual_ratio"] > 2 * fig["tick_contact_ratio"]
     # the fixed computation is sized on the residual-located ticks of the same run
     assert 0.3 < fig["host_median_us"] / fig["tick_residual_us"] < 3.0
     assert fig["host_max_us"] >= fig["host_median_us"]
