@@ -137,6 +137,9 @@ PROVISIONAL = 0.03  # share of the coarse candidates scored that a contact's fir
 _COFACTOR = (np.array([1, 5, 0, 4, 0, 3, 4, 3, 3, 4, 3, 0]), np.array([2, 5, 2, 4, 1, 3, 5, 2, 5, 1, 4, 5]))
 _FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])  # the 3 x 3 from the 6 entries
 _DIAGONAL = np.array([1.0, 1, 1, 0, 0, 0])[:, None]
+# the continuous refinement's grids in units of their step, (u, v) along the tangents t1, t2: 5 x 5, 3 x 3
+_GRIDS = tuple(np.stack(np.meshgrid(np.arange(-h, h + 1.0), np.arange(-h, h + 1.0)), axis=-1).reshape(-1, 2)
+               for h in (2, 1))
 _DONE = object()  # what next() gives when a search has no step left
 _SYM = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])  # the 6 entries (00, 11, 22, 01, 02, 12) of a symmetric 3 x 3
 
@@ -237,14 +240,16 @@ class _Points:
         """Copies of the first point moved by (m, 3) link-frame offsets, keeping its frame."""
         m = len(offsets)
         local = self.local[0] + offsets
-        x, y, z = local.T
-        phi = np.stack([np.ones(m), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z], axis=1)
-        frame = np.broadcast_to(self.frame[:1], (m, 3, 3))
+        features = np.empty((m, 64))  # as _pack lays them out
+        features[:, 0], features[:, 1:4] = 1.0, local
+        features[:, 4:10] = local[:, _SYM[0]] * local[:, _SYM[1]]  # x x, y y, z z, x y, x z, y z
+        features[:, 10:46] = self.features[0, 10:46]  # O: the frame's
         Y = np.empty((m, 3, 6))
         Y[:, :, :3] = self.frame[0]
         # the lever block, row a: (c x r_a)^T = (S(c) r_a)^T = -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
         Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
-        return _Points(np.repeat(self.link[:1], m), local, frame, _pack(phi, np.broadcast_to(self.O[:1], (m, 6, 6)), Y))
+        features[:, 46:] = Y.reshape(m, 18)
+        return _Points(np.repeat(self.link[:1], m), local, np.broadcast_to(self.frame[:1], (m, 3, 3)), features)
 
     @staticmethod
     def concat(parts: list[_Points]) -> _Points:
@@ -968,10 +973,9 @@ class ResidualLocalizer:
                 stack: tuple[Array, ...]) -> Generator[None, None, tuple[_Points, float]]:
         """Continuous search in the tangent plane of a fine sample, keeping its frame (normal
         and cone): a 5 x 5 grid of a quarter of the fine spacing, then a 3 x 3 of an eighth."""
-        t1, t2 = pt.frame[0, 1], pt.frame[0, 2]
-        for half, step in ((2, self.fine_spacing / 4), (1, self.fine_spacing / 8)):
-            u, v = np.meshgrid(np.arange(-half, half + 1), np.arange(-half, half + 1))
-            trial = pt.moved(step * (u.reshape(-1, 1) * t1 + v.reshape(-1, 1) * t2))
+        tangents = pt.frame[0, 1:]
+        for grid, step in zip(_GRIDS, (self.fine_spacing / 4, self.fine_spacing / 8)):
+            trial = pt.moved(step * grid @ tangents)
             costs = self._costs(trial, stack).mean(axis=0)
             self._units += OVERHEAD // 2  # the trial points
             j = int(np.argmin(costs))
