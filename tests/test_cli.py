@@ -195,8 +195,9 @@ def test_config_without_a_file_name_is_one_line(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.slow
 def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(tmp_path: Path) -> None:
-    """SIGTERM (a supervisor stopping the job) unwinds as Ctrl-C does: exit status 130, one
-    line, the previous output as it was and no temporary file beside it."""
+    """SIGTERM (a supervisor stopping the job) unwinds as Ctrl-C does: one line, the previous
+    output as it was and no temporary file beside it; exit status 143 (128 + SIGTERM), as the
+    shell reports a terminated job, not Ctrl-C's 130."""
     import signal
     import time
 
@@ -216,6 +217,6 @@ def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(tmp_path: 
         time.sleep(0.01)  # until the output is being written
     run.send_signal(signal.SIGTERM)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 130 and err.strip().splitlines() == ["vfsensor estimate: interrupted"]
+    assert run.returncode == 143 and err.strip().splitlines() == ["vfsensor estimate: terminated"]
     assert (tmp_path / "prev.csv").read_text() == "previous\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv", "prev.csv"]

@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             default_show(message, category, *rest, **kw)
 
     try:  # a termination unwinds as an interrupt does: no temporary output is left behind
-        previous, installed = signal.signal(signal.SIGTERM, signal.default_int_handler), True
+        previous, installed = signal.signal(signal.SIGTERM, _terminate), True
     except ValueError:  # (not the main thread: signals are not ours to set)
         previous, installed = None, False
     try:
@@ -88,9 +88,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except OSError as exc:
         return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "))
-    except KeyboardInterrupt:
-        print(f"vfsensor {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # the shell's statuses: 128 + the signal's number
+        terminated = isinstance(exc, _Terminated)
+        print(f"vfsensor {args.command}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
     except Exception as exc:
         mujoco = sys.modules.get("mujoco")  # rendering without an OpenGL backend, say
         if mujoco is None or not isinstance(exc, mujoco.FatalError):
@@ -101,6 +102,14 @@ def main(argv: list[str] | None = None) -> int:
         if installed:  # (None: a handler set outside Python, which cannot be put back; the default then)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     return 0
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (a supervisor stopping the job), unwound as Ctrl-C is."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise _Terminated
 
 
 def _fail(command: str, message: str) -> int:
