@@ -210,8 +210,7 @@ class _Points:
         if features is None:
             order = np.argsort(self.link, kind="stable")
             self.link, self.local, self.frame = self.link[order], self.local[order], np.asarray(frame, float)[order]
-            x, y, z = self.local[:, 0], self.local[:, 1], self.local[:, 2]
-            phi = np.column_stack([np.ones(len(x)), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
+            phi = _quadratic(self.local, np.empty((len(self.local), 10)))
             a, c = self.frame[:, _SYM[0]], self.frame[:, _SYM[1]]  # (M, 6, 3): the pairs of frame rows
             i, j = _SYM
             # r_a^T S r_c for a symmetric S given by its 6 entries: diagonal once, off-diagonal twice
@@ -240,15 +239,13 @@ class _Points:
         """Copies of the first point moved by (m, 3) link-frame offsets, keeping its frame."""
         m = len(offsets)
         local = self.local[0] + offsets
-        features = np.empty((m, 64))  # as _pack lays them out
-        features[:, 0], features[:, 1:4] = 1.0, local
-        features[:, 4:10] = local[:, _SYM[0]] * local[:, _SYM[1]]  # x x, y y, z z, x y, x z, y z
+        features = np.empty((m, 64))  # as _pack lays them out, written in place
+        _quadratic(local, features[:, :10])
         features[:, 10:46] = self.features[0, 10:46]  # O: the frame's
-        Y = np.empty((m, 3, 6))
+        Y = features[:, 46:].reshape(m, 3, 6)  # (a view)
         Y[:, :, :3] = self.frame[0]
         # the lever block, row a: (c x r_a)^T = (S(c) r_a)^T = -r_a^T S(c) = -sum_k c_k (frame @ E_k)[a]
         Y[:, :, 3:] = (local @ -(self.frame[0] @ _E).reshape(3, 9)).reshape(m, 3, 3)
-        features[:, 46:] = Y.reshape(m, 18)
         return _Points(np.repeat(self.link[:1], m), local, np.broadcast_to(self.frame[:1], (m, 3, 3)), features)
 
     @staticmethod
@@ -261,6 +258,14 @@ class _Points:
         """A subset (indices in increasing order keep it sorted by link)."""
         idx = np.asarray(idx, dtype=np.intp)
         return _Points(self.link[idx], self.local[idx], self.frame[idx], self.features[idx])
+
+
+def _quadratic(local: Array, out: Array) -> Array:
+    """phi (M, 10), written into ``out``: the quadratic features (1, x, y, z, x x, y y, z z,
+    x y, x z, y z) of (M, 3) points."""
+    out[:, 0], out[:, 1:4] = 1.0, local
+    np.multiply(local[:, _SYM[0]], local[:, _SYM[1]], out=out[:, 4:])
+    return out
 
 
 def _pack(phi: Array, O: Array, Y: Array) -> Array:
