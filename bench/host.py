@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vfsensor.benchmark import fixed_work
+from vfsensor.benchmark import _stats, fixed_work
 
 THRESHOLDS_MS = (0.1, 0.5, 1.0)
 
@@ -55,10 +55,9 @@ def slowdown(length_us: float, seconds: float) -> dict[str, float]:
         t0 = time.perf_counter()
         work()
         times.append(time.perf_counter() - t0)
-    us = 1e6 * np.array(times)
+    median, p99 = _stats(times)
     key = f"fixed_{length_us:g}us"
-    return {f"{key}_median_us": float(np.median(us)), f"{key}_p99_us": float(np.percentile(us, 99)),
-            f"{key}_max_us": float(us.max())}
+    return {f"{key}_median_us": median, f"{key}_p99_us": p99, f"{key}_max_us": 1e6 * max(times)}
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
