@@ -112,7 +112,7 @@ def test_hand_queries_on_meshes_and_boxes_match_coal() -> None:
     """The Panda (link meshes, boxes on the hand): a few points at a time against coal's
     distances to Pinocchio's own collision geometry, and against the many-point path."""
     if example_robot_data() is None:
-        pytest.skip("needs the robots extra: pip install vfsensor[robots]")
+        pytest.skip("needs the robots extra: pip install example-robot-data")
     robot = RobotModel("panda")
     surface = RobotSurface(robot)
     rng = np.random.default_rng(5)
@@ -155,7 +155,7 @@ def test_mesh_distances_are_negative_exactly_inside() -> None:
     """The Panda's closed link meshes: inside by winding number, whether the closest point is
     on a face, an edge or a vertex, a few points at a time and many."""
     if example_robot_data() is None:
-        pytest.skip("needs the robots extra: pip install vfsensor[robots]")
+        pytest.skip("needs the robots extra: pip install example-robot-data")
     robot = RobotModel("panda")
     rng = np.random.default_rng(8)
     frames = (np.tile(np.eye(3), (robot.n + 1, 1, 1)), np.zeros((robot.n + 1, 3)))

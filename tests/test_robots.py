@@ -21,7 +21,7 @@ from vfsensor.robots.description import write_stl
 
 ERD = example_robot_data()
 if ERD is None:  # example-robot-data is data only: no module to importorskip
-    pytest.skip("needs the robots extra: pip install vfsensor[robots]", allow_module_level=True)
+    pytest.skip("needs the robots extra: pip install example-robot-data", allow_module_level=True)
 assert ERD is not None
 SHARE = ERD.parent.parent  # the folder holding the package "example-robot-data"
 

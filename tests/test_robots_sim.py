@@ -20,7 +20,7 @@ from vfsensor.sim.hands import random_configuration, simulate_touches
 from vfsensor.sim.world import World
 
 if example_robot_data() is None:  # example-robot-data is data only: no module to importorskip
-    pytest.skip("needs the robots extra: pip install vfsensor[robots]", allow_module_level=True)
+    pytest.skip("needs the robots extra: pip install example-robot-data", allow_module_level=True)
 
 
 pytestmark = pytest.mark.slow  # long simulations: not in the fast tier

@@ -38,7 +38,7 @@ class _RobotOption(argparse.Action):
 def add_robot(parser: argparse.ArgumentParser) -> None:
     """``--robot`` (a robot name or a URDF path), ``--package-dir``, ``--lock``, ``--payload``."""
     parser.add_argument("--robot", default=RobotSource("lwr4"), action=_RobotOption,
-                        help="robot name (lwr4, planar3r; with vfsensor[robots]: panda, ur5, ur10, xarm7, kinova; "
+                        help="robot name (lwr4, planar3r; with example-robot-data: panda, ur5, ur10, xarm7, kinova; "
                              "see 'vfsensor robots') or path to a URDF or xacro file (default: lwr4)")
     parser.add_argument("--package-dir", default=[], action=_RobotOption, metavar="DIR",
                         help="folder holding the packages of package:// mesh URIs (repeatable; also searched: "

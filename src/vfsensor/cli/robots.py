@@ -8,7 +8,7 @@ import argparse
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robots", help="list the robots --robot knows by name",
                        description="The bundled robots and the arms of example-robot-data "
-                                   "(pip install vfsensor[robots]), each loaded to show its arm chain, locked "
+                                   "(pip install example-robot-data), each loaded to show its arm chain, locked "
                                    "joints and simulated camera; any other arm: --robot path/to/robot.urdf.")
     p.set_defaults(run=run)
 
@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> None:
     try:
         for name, text in {**BUNDLED, **{k: v.description for k, v in NAMED.items()}}.items():
             if name in NAMED and folder is None:
-                print(f"{name:9s} {text}: needs pip install vfsensor[robots]")
+                print(f"{name:9s} {text}: needs pip install example-robot-data")
                 continue
             robot = RobotModel(name)
             locked = ", ".join(f"{k}={v:g}" for k, v in robot.locked.items()) or "nothing"

@@ -122,8 +122,9 @@ def closed_loop(hands: list[Hand], duration: float, q0: Array = Q0, camera: bool
         from vfsensor.sim.camera import DepthNoise, SimDepthCamera
 
         sim_camera = SimDepthCamera(world, noise=DepthNoise(seed=3))
+    options: dict[str, Any] = {"max_distance": 0.08, **(sensor_options or {})}
     sensor = VirtualForceSensor(world.robot, camera=None if sim_camera is None else sim_camera.camera,
-                                gain=100.0, **({"max_distance": 0.08} | (sensor_options or {})))
+                                gain=100.0, **options)
     calibrate(sensor, q0, noise or SensorNoise.realistic(seed=7))
     controller = AdmittanceController(world.robot)
     run = Run(hands, camera=None if sim_camera is None else sim_camera.camera)

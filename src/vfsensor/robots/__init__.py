@@ -1,5 +1,5 @@
 """The robots vfsensor knows by name: the two it bundles, and the arms of
-example-robot-data (``pip install vfsensor[robots]``), loaded from their published files."""
+example-robot-data (``pip install example-robot-data``), loaded from their published files."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def bundled_urdf(name: str) -> Path:
     if name in NAMED:
         folder = example_robot_data()
         if folder is None:
-            raise ModelError(f"robot {name!r} comes from example-robot-data: pip install vfsensor[robots]")
+            raise ModelError(f"robot {name!r} comes from example-robot-data: pip install example-robot-data")
         return folder / NAMED[name].path
     raise ModelError(f"unknown robot {name!r}: named robots are {', '.join([*BUNDLED, *NAMED])}, "
                      "or give the path of a URDF file")

@@ -57,7 +57,7 @@ def read_text(path: Path) -> str:
         try:
             from xacrodoc import XacroDoc
         except ImportError:
-            raise ModelError(f"{path}: expanding xacro files needs xacrodoc: pip install vfsensor[xacro] "
+            raise ModelError(f"{path}: expanding xacro files needs xacrodoc: pip install xacrodoc "
                              "(or expand it with ROS's xacro and give the .urdf)") from None
         try:
             return str(XacroDoc.from_file(str(path)).to_urdf_string())
