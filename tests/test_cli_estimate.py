@@ -59,15 +59,15 @@ def test_estimate_columns_and_force(log: Path, tmp_path: Path) -> None:
     settled = t > 0.6
     force = np.column_stack([numbers(cols[f"f1_{a}"]) for a in "xyz"])
     np.testing.assert_allclose(force[settled].mean(axis=0), PUSH, atol=0.01 * np.linalg.norm(PUSH))
-    np.testing.assert_allclose(force[t < 0.29], 0.0, atol=1e-6)
     contact = numbers(cols["contact"])
+    assert np.isnan(force[contact == 0]).all()  # no contact declared: no force of noise reported
     assert np.all(contact[t < 0.29] == 0) and np.all(contact[settled] == 1)
     assert {cols["link"][k] for k in np.flatnonzero(settled)} == {"4"}
     assert {cols["link"][k] for k in np.flatnonzero(t < 0.29)} == {""}
     assert set(cols["kind"]) <= {"none", "intentional", "collision"}
     assert cols["kind"][0] == "none"
     assert set(cols["rank"]) == {"3"}
-    assert np.all(numbers(cols["f1_z_std"]) > 0)
+    assert np.all(numbers(cols["f1_z_std"])[contact == 1] > 0)
 
 
 def test_estimate_without_contacts_detects_only(log: Path, tmp_path: Path) -> None:

@@ -53,6 +53,31 @@ class Detection:
 NO_CONTACT = Detection(False, None, "none", None)
 
 
+@dataclass(frozen=True)
+class Envelope:
+    """Per-joint detection thresholds that follow the motion (from a calibration):
+    ``a + b |dq| + c |ddq| + stiction (1 - |tanh(dq / smoothing)|)`` [Nm], where ddq is the
+    backward difference of dq low-passed at the observer's pole exp(-rate dt), as the model
+    error reaches the residual.
+
+    Attributes:
+        a: (n,) [Nm]; b: (n,) [Nm s/rad]; c: (n,) [Nm s^2/rad]; stiction: (n,) [Nm] (the
+            Coulomb friction a smooth model cannot know at rest); smoothing: [rad/s];
+        rate: the observer gain K_I [1/s] the acceleration is filtered with.
+    """
+
+    a: Array
+    b: Array
+    c: Array
+    stiction: Array
+    smoothing: float
+    rate: float
+
+    def at_rest(self) -> Array:
+        """(n,) the thresholds [Nm] of a robot at rest."""
+        return self.a + self.stiction
+
+
 class ContactDetector:
     """Residual thresholding with hysteresis, link isolation and collision classification.
 
@@ -77,13 +102,17 @@ class ContactDetector:
             ``isolation_floor``), since distal joints are far less noisy than proximal ones.
         isolation_sigma: noise multiple of the automatic isolation level. Default 6.
         isolation_floor: lowest automatic isolation level [Nm]. Default 0.05 Nm.
+        envelope: thresholds that follow the motion (``mode="joint"`` only, from a
+            calibration): each tick's joint thresholds are the envelope's at the tick's
+            joint velocities (given to ``step``), and the isolation levels half of them.
     """
 
     def __init__(self, n: int, threshold: float | np.ndarray = 1.0, mode: str = "norm",
                  release_ratio: float = 0.5, min_duration: float = 0.004,
                  highpass_cutoff: float = 15.0, collision_threshold: float = 2.0,
                  isolation_threshold: float | np.ndarray | None = None,
-                 isolation_sigma: float = 6.0, isolation_floor: float = 0.05) -> None:
+                 isolation_sigma: float = 6.0, isolation_floor: float = 0.05,
+                 envelope: Envelope | None = None) -> None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise InputError(f"number of joints n must be a positive integer, got {n!r}")
         self.n = int(n)
@@ -109,6 +138,12 @@ class ContactDetector:
         self.isolation_threshold = isolation_threshold
         self.isolation_sigma = float(positive(isolation_sigma, 1, "isolation_sigma")[0])
         self.isolation_floor = float(positive(isolation_floor, 1, "isolation_floor [Nm]")[0])
+        if envelope is not None:
+            if mode != "joint":
+                raise InputError("an envelope of thresholds needs mode 'joint'")
+            if not isinstance(envelope, Envelope) or np.shape(envelope.a) != (self.n,):
+                raise InputError(f"envelope must be an Envelope of ({self.n},) arrays, got {envelope!r}")
+        self.envelope = envelope
         self.bias = np.zeros(self.n)
         self.noise_std = np.zeros(self.n)
         self._threshold2 = float(self.threshold[0]) ** 2  # squared norms: no square root per tick
@@ -124,6 +159,16 @@ class ContactDetector:
         self._pending: float | None = None  # first time above the threshold, not yet confirmed
         self._onset: float | None = None
         self._link: int | None = None
+        self._collision = False
+        self.detection = NO_CONTACT
+        self._dq_prev: Array | None = None
+        self._ddq = np.zeros(self.n)  # the envelope's low-passed acceleration [rad/s^2]
+        self._now = self.threshold  # this tick's joint thresholds (the envelope's, with one)
+
+    def hold(self) -> None:
+        """Declare no contact now, whatever the residual (the observer is settling): a
+        pending or current contact is dropped; the filters go on."""
+        self._pending = self._onset = self._link = None
         self._collision = False
         self.detection = NO_CONTACT
 
@@ -165,7 +210,20 @@ class ContactDetector:
     def _above(self, r: Array, scale: float) -> bool:
         if self.mode == "norm":
             return float(r @ r) > scale * scale * self._threshold2
-        return bool((np.abs(r) > scale * self.threshold).any())
+        return bool((np.abs(r) > scale * self._now).any())
+
+    def _follow(self, t: float, dq: Array) -> None:
+        """This tick's envelope thresholds at joint velocities dq [rad/s]."""
+        env = self.envelope
+        assert env is not None
+        if self._dq_prev is not None and self._t is not None and t > self._t:
+            dt = t - self._t
+            a = math.exp(-env.rate * dt)
+            self._ddq = a * self._ddq + ((1.0 - a) / dt) * (dq - self._dq_prev)
+        self._dq_prev = dq
+        speed = np.abs(dq)
+        self._now = env.a + env.b * speed + env.c * np.abs(self._ddq) + env.stiction * (
+            1.0 - np.tanh(speed / env.smoothing))
 
     @property
     def pending(self) -> bool:
@@ -176,7 +234,8 @@ class ContactDetector:
     def isolate(self, r: Array) -> int | None:
         """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
         distal joint with a significant residual), or None when r is all zero."""
-        values, levels = np.asarray(r, dtype=float).tolist(), self._levels  # a few floats: cheaper in Python
+        values = np.asarray(r, dtype=float).tolist()  # a few floats: cheaper in Python
+        levels = self._levels if self.envelope is None else (0.5 * self._now).tolist()
         if len(values) != len(levels):
             raise InputError(f"isolate needs the ({len(levels)},) residual, got shape {np.shape(r)}")
         for j in range(len(values) - 1, -1, -1):
@@ -184,22 +243,29 @@ class ContactDetector:
                 return j + 1
         # Above the detection threshold but no joint alone significant (norm mode, many
         # small torques): the relatively largest joint is the best evidence.
-        ratio = np.abs(r) / self._isolation
+        ratio = np.abs(r) / (self._isolation if self.envelope is None else self._now)
         return int(np.argmax(ratio)) + 1 if np.any(ratio > 0) else None
 
-    def update(self, t: float, r: Any) -> Detection:
+    def update(self, t: float, r: Any, dq: Any = None) -> Detection:
         """Feed one residual sample and return the verdict.
 
         Args:
             t: time stamp [s], strictly increasing.
             r: (n,) residual [Nm] (untared: the tare bias is subtracted here).
+            dq: (n,) joint velocities [rad/s]: needed with an ``envelope``.
         """
-        return self.step(time_stamp(t, self._t), vector(r, self.n, "residual"))
+        if self.envelope is not None and dq is None:
+            raise InputError("a detector with an envelope of thresholds needs the joint velocities dq")
+        return self.step(time_stamp(t, self._t), vector(r, self.n, "residual"),
+                         dq=None if dq is None else vector(dq, self.n, "dq"))
 
-    def step(self, t: float, raw: Array, tared: Array | None = None) -> Detection:
+    def step(self, t: float, raw: Array, tared: Array | None = None, dq: Array | None = None) -> Detection:
         """``update`` for inputs already checked (t after the last sample, raw a finite (n,)
-        array; ``tared``: raw - bias when the caller has it already)."""
+        array; ``tared``: raw - bias when the caller has it already; ``dq`` (n,) [rad/s]
+        for an envelope)."""
         rc = raw - self.bias if tared is None else tared
+        if self.envelope is not None and dq is not None:
+            self._follow(t, dq)
         # First-order high-pass y' = -y/tau + x', exact for a ramp between samples.
         if self._r_prev is not None and self._t is not None:
             dt = t - self._t

@@ -289,6 +289,18 @@ class RobotModel:
         other._kinematics_of = None
         return other
 
+    def with_inertias(self, inertias: list[pin.Inertia]) -> RobotModel:
+        """A copy whose n links have these inertias (``pin.Inertia`` each, in the joint frames)."""
+        if len(inertias) != self.n:
+            raise InputError(f"with_inertias needs {self.n} inertias, got {len(inertias)}")
+        other = copy.copy(self)
+        other.pin = self.pin.copy()
+        for j, inertia in enumerate(inertias, start=1):
+            other.pin.inertias[j] = inertia
+        other.data = other.pin.createData()
+        other._kinematics_of = None
+        return other
+
     def mass_matrix(self, q: Any) -> Array:
         """M(q) [kg m^2], (n, n)."""
         self._kinematics_of = None  # the shared Pinocchio data is about to change

@@ -25,17 +25,20 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class JointFriction:
-    """Joint friction tau_f = viscous * dq + coulomb * tanh(dq / smoothing).
+    """Joint friction tau_f = viscous * dq + coulomb * tanh(dq / smoothing) + offset.
 
     Attributes:
         viscous: (n,) or scalar [Nm s/rad].
         coulomb: (n,) or scalar [Nm].
         smoothing: velocity [rad/s] below which the Coulomb term fades to zero.
+        offset: (n,) or scalar [Nm], any sign: a constant torque the drives measure but do
+            not apply (a torque sensor's bias).
     """
 
     viscous: Any = 0.0
     coulomb: Any = 0.0
     smoothing: float = 0.01
+    offset: Any = 0.0
 
     def __post_init__(self) -> None:
         for name in ("viscous", "coulomb"):
@@ -46,11 +49,15 @@ class JointFriction:
             if value.ndim > 1 or not np.all(np.isfinite(value)) or np.any(value < 0):
                 raise InputError(f"friction {name} must be a finite scalar or (n,) vector >= 0, got {value}")
             object.__setattr__(self, name, value)
+        offset = np.asarray(self.offset, dtype=float) if not isinstance(self.offset, (bool, np.bool_)) else None
+        if offset is None or offset.ndim > 1 or not np.all(np.isfinite(offset)):
+            raise InputError(f"friction offset must be a finite scalar or (n,) vector [Nm], got {self.offset!r}")
+        object.__setattr__(self, "offset", offset)
         object.__setattr__(self, "smoothing", scalar(self.smoothing, "friction smoothing [rad/s]", 0.0, True))
 
     def torque(self, dq: Array) -> Array:
         """Friction torque [Nm] opposing the motion at joint velocities dq [rad/s]."""
-        return np.asarray(self.viscous) * dq + np.asarray(self.coulomb) * np.tanh(dq / self.smoothing)
+        return self.viscous * dq + self.coulomb * np.tanh(dq / self.smoothing) + self.offset
 
 
 class MomentumObserver:
@@ -60,23 +67,27 @@ class MomentumObserver:
         robot: the robot model (name, URDF path or RobotModel).
         gain: K_I [1/s], scalar or (n,) per joint; the residual's bandwidth.
         friction: optional joint friction model, subtracted from the applied torque.
+        torque_scale: the applied torque is this (scalar or (n,)) times the measured one (a
+            motor-current robot's torque constant error, from a calibration).
 
     After each ``update`` the tick's ModelState is available as ``state``, so the rest of
     the pipeline reads the same model update.
     """
 
     def __init__(self, robot: str | RobotModel, gain: Any = 50.0,
-                 friction: JointFriction | None = None) -> None:
+                 friction: JointFriction | None = None, torque_scale: Any = 1.0) -> None:
         self.robot = RobotModel.load(robot)
         self.gain = gain
         if friction is not None and not isinstance(friction, JointFriction):
             raise InputError(f"friction must be a JointFriction (viscous, coulomb) or None, got {friction!r}")
         if friction is not None:
-            for name in ("viscous", "coulomb"):
+            for name in ("viscous", "coulomb", "offset"):
                 if np.ndim(getattr(friction, name)) == 1 and np.size(getattr(friction, name)) != self.robot.n:
                     raise InputError(f"friction {name} needs 1 or {self.robot.n} values, got "
                                      f"{np.size(getattr(friction, name))}")
         self.friction = friction
+        scale = positive(torque_scale, self.robot.n, "torque_scale")
+        self.torque_scale: Array | None = None if (scale == 1.0).all() else scale
         self.reset()
 
     def reset(self) -> None:
@@ -132,7 +143,7 @@ class MomentumObserver:
                 return self.residual
             dq = (q - self._q) / (t - self._t)
         state = ModelState(self.robot, q, dq)
-        applied = tau if self.friction is None else tau - self.friction.torque(dq)
+        applied = self._applied(tau, dq)
         half_beta = 0.5 * (state.coriolis_t_dq - state.gravity)
         p = state.momentum
         if self.state is not None and self._t is not None:
@@ -146,6 +157,13 @@ class MomentumObserver:
         self._t, self._q, self._p, self.state = float(t), q, p, state
         self._held = applied + half_beta  # the previous sample's terms of the next balance
         return self.residual
+
+    def _applied(self, tau: Array, dq: Array) -> Array:
+        """The torque the drives apply [Nm] ((n,) or (N, n)): the measured one scaled, less
+        friction and offset."""
+        if self.torque_scale is not None:
+            tau = self.torque_scale * tau
+        return tau if self.friction is None else tau - self.friction.torque(dq)
 
     def _pole(self, dt: float) -> tuple[Array, Array]:
         """The filter's pole a = exp(-K_I dt) (n,) and (1 - a) / dt [1/s] for a step of dt [s],
@@ -167,7 +185,7 @@ class MomentumObserver:
         states = [ModelState(self.robot, qk, dqk) for qk, dqk in zip(q, dq)]
         p = np.array([s.momentum for s in states])
         half_beta = 0.5 * (np.array([s.coriolis_t_dq for s in states]) - np.array([s.gravity for s in states]))
-        held = (tau if self.friction is None else tau - self.friction.torque(dq)) + half_beta
+        held = self._applied(tau, dq) + half_beta
         out = np.empty_like(p)
         if self.state is None or self._t is None:  # the observer starts here: r holds at its start value
             out[0], first = self.residual, 1

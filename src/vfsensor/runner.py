@@ -125,6 +125,8 @@ def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, 
     _check_rest(rest_r, np.array(positions), sensor, (start, end))
     sensor.tare(rest_r)
     sensor.reset()
+    assert t0 is not None
+    sensor.hold_detection(t0 + end)  # untouched there by the tare's own premise
     return buffered
 
 
@@ -169,7 +171,9 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
     ``full_wrench``, ``f{k}_x_std..`` [N] with ``with_std``; ``c{k}_link``, ``c{k}_x..z``
     [m], ``c{k}_spread`` [m] and ``c{k}_source`` when the points are ``located`` rather than
     given; ``c{k}_disagreement`` [m] when ``cross_checked``, see ``EstimatedContact``), and
-    ``rank`` of the stacked J^T. Empty cells (NaN / None) where a slot is unused.
+    ``rank`` of the stacked J^T. Empty cells (NaN / None) where a slot is unused, and in
+    every slot while no contact is declared (a given point's force is then noise). A
+    declared contact that no point explains within the noise has ``c1_source`` "not located".
     """
     N = len(estimates)
     cols: dict[str, Any] = {"t": np.array([e.t for e in estimates])}
@@ -178,7 +182,7 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
     cols |= {"valid": [int(e.valid) for e in estimates], "contact": [int(e.contact) for e in estimates],
              "link": _whole([e.detection.link for e in estimates]), "kind": [e.detection.kind for e in estimates]}
     for k in range(slots):
-        here = [e.contacts[k] if k < len(e.contacts) else None for e in estimates]
+        here = [e.contacts[k] if k < len(e.contacts) and e.contact else None for e in estimates]
 
         def block(get: Any, here: list[Any] = here) -> Array:
             return np.array([get(c) if c is not None else np.full(3, np.nan) for c in here]).reshape(N, 3)
@@ -189,7 +193,9 @@ def columns(estimates: list[Estimate], n: int, slots: int = 0, full_wrench: bool
             points = block(lambda c: c.point)
             cols |= {f"c{name}_{a}": points[:, j] for j, a in enumerate("xyz")}
             cols[f"c{name}_spread"] = np.array([c.spread if c is not None else np.nan for c in here])
-            cols[f"c{name}_source"] = [c.source if c is not None else None for c in here]
+            cols[f"c{name}_source"] = [c.source if c is not None else
+                                       "not located" if k == 0 and e.contact and not e.contacts else None
+                                       for c, e in zip(here, estimates)]
             if cross_checked:
                 cols[f"c{name}_disagreement"] = np.array(
                     [np.nan if c is None or c.disagreement is None else c.disagreement for c in here])

@@ -20,6 +20,7 @@ import gc
 import math
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -33,6 +34,7 @@ from vfsensor.model import ModelState, RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 
 if TYPE_CHECKING:
+    from vfsensor.calibration import Calibration
     from vfsensor.perception.camera import DepthCamera
     from vfsensor.perception.localization import ContactLocalizer, LocatedContact
     from vfsensor.proprioception import ResidualLocalizer
@@ -174,6 +176,10 @@ class VirtualForceSensor:
             force within atan(mu) of the surface's inward normal (0.5: 27 degrees). A push
             further off the normal fits no point near the truth and is located elsewhere, its
             spread not covering the truth: raise it for grippy contacts (skin on rubber: 1).
+        calibration: a Calibration (or the path of its CAL.toml) of this robot from free
+            motion: the observer runs on its model, friction, offsets and torque scale, the
+            detector on its thresholds that follow the motion (unless ``detector`` is given),
+            and its residual spread is the noise level (unless ``residual_std`` is given).
     """
 
     def __init__(self, robot: str | RobotModel, camera: DepthCamera | None = None, gain: Any = 50.0,
@@ -181,9 +187,24 @@ class VirtualForceSensor:
                  residual_std: Any = None, max_distance: float = 0.07, observable_level: float = 0.5,
                  full_wrench: bool = False, max_gap: float = 0.1,
                  method: str = "map", force_scale: float = 50.0, locate: bool = True,
-                 cross_check: bool = False, contact_friction: float = 0.5) -> None:
+                 cross_check: bool = False, contact_friction: float = 0.5,
+                 calibration: Calibration | str | Path | None = None) -> None:
         self.robot = RobotModel.load(robot)
-        self.observer = MomentumObserver(self.robot, gain, friction)
+        self.calibration = _calibration(calibration)
+        scale: Any = 1.0
+        if self.calibration is not None:
+            cal = self.calibration
+            if friction is not None:
+                raise InputError("friction comes from the calibration: give friction or calibration, not both")
+            self.robot, friction, scale = cal.model(self.robot), cal.friction(), cal.torque_scale
+            if detector is None:
+                detector = cal.detector()
+            if residual_std is None:
+                residual_std = cal.residual_std.copy()
+            if not np.allclose(gain, cal.gain):
+                warnings.warn(f"the observer gain {gain} is not the calibration's {cal.gain:g} 1/s its thresholds "
+                              "were measured with: they may be too tight or too loose", VfsensorWarning, stacklevel=2)
+        self.observer = MomentumObserver(self.robot, gain, friction, torque_scale=scale)
         if detector is not None and not isinstance(detector, ContactDetector):
             raise InputError(f"detector must be a ContactDetector or None, got {detector!r}")
         for name, flag in (("full_wrench", full_wrench), ("locate", locate), ("cross_check", cross_check)):
@@ -270,8 +291,14 @@ class VirtualForceSensor:
         self._t: float | None = None
         self._q: Array | None = None
         self._valid_from = -np.inf
+        self._hold_until = -np.inf  # no contact is declared before this time [s]: the observer settles
         self._jumped = False  # the last sample was rejected for a joint jump
         self._last = np.zeros(self.robot.n)
+
+    def hold_detection(self, until: float) -> None:
+        """Declare no contact before time ``until`` [s] (a tare window, say: the robot is
+        known to be untouched there, and the observer may still be settling)."""
+        self._hold_until = max(self._hold_until, scalar(until, "until [s]"))
 
     def tare(self, residuals: Any) -> None:
         """Record the residual bias from (N, n) samples [Nm] at rest with nothing touching (and,
@@ -370,6 +397,8 @@ class VirtualForceSensor:
             out = [self._tick(tk, qk, tauk, None, None, None, given)
                    for tk, qk, tauk in zip(t_arr.tolist(), q_b, tau_b)]
         else:  # the observer's balance for the whole block at once (no gap, no pending jump: no restart)
+            if self._t is None:
+                self._hold_until = max(self._hold_until, float(t_arr[0]) + self._settle)
             raws, states = self.observer.step_many(t_arr, q_b, tau_b, values[:, 2 * n:])
             out = [self._verdict(tk, raw, state, "settling after a restart" if tk < self._valid_from else None,
                                  None, None, given) for tk, raw, state in zip(t_arr.tolist(), raws, states)]
@@ -402,6 +431,8 @@ class VirtualForceSensor:
         """One tick of checked inputs (see ``update``); ``defer`` leaves the forces at the
         given points to ``_estimate_given``."""
         fault = None
+        if self._t is None:  # the observer starts: no contact until it has settled
+            self._hold_until = max(self._hold_until, t + self._settle)
         if self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
         elif self._jumped and self._leapt(q):
@@ -412,6 +443,7 @@ class VirtualForceSensor:
             self.detector.reset()
             self._seen = []
             self._valid_from = t + self._settle
+            self._hold_until = max(self._hold_until, self._valid_from)
         elif t < self._valid_from:
             fault = "settling after a restart"
         self._t, self._q = t, q
@@ -423,7 +455,10 @@ class VirtualForceSensor:
         """The rest of a tick once the observer has stepped: detection, contact points, forces."""
         residual = raw - self.detector.bias
         self._last = residual
-        detection = self.detector.step(t, raw, residual)
+        detection = self.detector.step(t, raw, residual, None if state is None else state.dq)
+        if t < self._hold_until and detection is not NO_CONTACT:
+            self.detector.hold()
+            detection = NO_CONTACT
         valid = fault is None
         if state is None:  # positions-only observer: no model update yet
             return Estimate(t, residual, detection, valid=valid, fault=fault)
@@ -690,7 +725,10 @@ class VirtualForceSensor:
         self._locating = True
         found = self.fallback.locate(state, residual, detection.link, t)
         self.explained = self.fallback.explained
-        self._seen = [_Point(link, local, "residual", spread) for link, local, spread in found]
+        # no invented contacts: a point and force only when they explain the residual within
+        # the noise and model error; else "contact, not located" (the joint torques stand)
+        self._seen = [_Point(link, local, "residual", spread) for link, local, spread in found] \
+            if self.explained else []
 
     def _look(self, state: ModelState, depth: Any, hands: Any) -> None:
         """Refresh the located contacts from a new camera frame or tracker reading."""
@@ -703,6 +741,17 @@ class VirtualForceSensor:
             found = self.localizer.nearest(hands, state.placements)
         if found is not None:
             self._seen = [_Point(c.link, state.to_local(c.link, c.point), source) for c in found]
+
+
+def _calibration(value: Any) -> Calibration | None:
+    """A Calibration, or one loaded from the path of its CAL.toml, or None."""
+    from vfsensor.calibration import Calibration
+
+    if value is None or isinstance(value, Calibration):
+        return value
+    if isinstance(value, (str, Path)):
+        return Calibration.load(value)
+    raise InputError(f"calibration must be a Calibration, the path of a CAL.toml or None, got {value!r}")
 
 
 def _array(value: Any, name: str, n: int) -> Array:

@@ -17,6 +17,7 @@ from vfsensor.perception.surface import surface_samples
 from vfsensor.sim.agents import PointForce
 from vfsensor.sim.controllers import JointTracker, sinusoids
 from vfsensor.sim.hands import simulate_touch_run
+from vfsensor.sim.imperfect import Imperfections
 from vfsensor.sim.world import Recording, SensorNoise, World
 
 # A posture away from singularities and limits, and a motion with joint speeds up to 1 rad/s.
@@ -40,9 +41,12 @@ class Scenario:
     duration: float
 
 
-def motion(robot: RobotModel) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def motion(robot: RobotModel, seed: int | None = None) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The smooth test motion for ``robot``: the LWR's, its first n joints for another arm,
-    each joint's centre moved inside its limits by the amplitude and 0.1 rad."""
+    each joint's centre moved inside its limits by the amplitude and 0.1 rad. With a
+    ``seed``, another motion of the same kind: two sinusoids per joint of random
+    frequencies (1-3.5 rad/s) and phases, peak speed still about 1 rad/s (an excitation
+    trajectory, as identification uses, and a different one for each seed)."""
     n = robot.n
     reps = -(-n // len(MOTION_Q0))
     amplitude, frequency, phase = (np.tile(a, reps)[:n] for a in (MOTION_AMPLITUDE, MOTION_FREQUENCY, MOTION_PHASE))
@@ -50,14 +54,28 @@ def motion(robot: RobotModel) -> Callable[[float], tuple[np.ndarray, np.ndarray,
     low, high = robot.lower + amplitude + 0.1, robot.upper - amplitude - 0.1  # +-inf: continuous joints
     q0 = np.clip(q0, low, high) if np.all(low <= high) else np.where(
         low <= high, np.clip(q0, low, high), (robot.lower + robot.upper) / 2)
-    return sinusoids(q0, amplitude, frequency, phase)
+    if seed is None:
+        return sinusoids(q0, amplitude, frequency, phase)
+    rng = np.random.default_rng(seed)
+    w = rng.uniform(1.0, 3.5, (2, n))
+    share = np.array([[0.65], [0.35]])  # of the amplitude, per harmonic: their sum stays inside the limits
+    parts = [sinusoids(q0 if h == 0 else np.zeros(n), share[h] * amplitude * np.minimum(1.0, 2.5 / w[h]), w[h],
+                       rng.uniform(0.0, 2 * np.pi, n)) for h in range(2)]
+
+    def trajectory(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        (q1, dq1, ddq1), (q2, dq2, ddq2) = parts[0](t), parts[1](t)
+        return q1 + q2, dq1 + dq2, ddq1 + ddq2
+
+    return trajectory
 
 
 def moving_world(agents: list, noise: SensorNoise | None = None,
-                 robot: str | RobotModel = "lwr4") -> tuple[World, JointTracker]:
-    """The robot tracking the smooth test motion, started on it (moving, not at rest)."""
-    world = World(robot, agents=agents, noise=noise)
-    trajectory = motion(world.robot)
+                 robot: str | RobotModel = "lwr4", imperfect: Imperfections | None = None,
+                 motion_seed: int | None = None) -> tuple[World, JointTracker]:
+    """The robot tracking the smooth test motion (``motion``), started on it (moving, not at
+    rest); ``imperfect``: the true robot's differences from its URDF."""
+    world = World(robot, agents=agents, noise=noise, imperfect=imperfect)
+    trajectory = motion(world.robot, motion_seed)
     q0, dq0, _ = trajectory(0.0)
     world.reset(q0, dq0)
     return world, JointTracker(trajectory)
@@ -77,12 +95,13 @@ def push_point(world: World, link: int = PUSH_LINK) -> np.ndarray:
 
 
 def push(duration: float, noise: SensorNoise | None = None, progress: bool = False,
-         robot: str | RobotModel = "lwr4", link: int | str = PUSH_LINK) -> Recording:
+         robot: str | RobotModel = "lwr4", link: int | str = PUSH_LINK, imperfect: Imperfections | None = None,
+         motion_seed: int | None = None) -> Recording:
     """The robot moving while a constant 20 N force pushes on ``link`` from t = 1 s."""
     model = RobotModel.load(robot)
     index = model.link_index(link)
     force = PointForce(index, np.zeros(3), PUSH_FORCE, start=PUSH_START)
-    world, tracker = moving_world([force], noise, model)
+    world, tracker = moving_world([force], noise, model, imperfect, motion_seed)
     force.point = push_point(world, index)
     force.bind(world)
     return world.run(duration, tracker, progress=progress)
@@ -95,9 +114,10 @@ def push_link4(duration: float, noise: SensorNoise | None = None, progress: bool
 
 
 def free_motion(duration: float, noise: SensorNoise | None = None, progress: bool = False,
-                robot: str | RobotModel = "lwr4", link: int | str | None = None) -> Recording:
+                robot: str | RobotModel = "lwr4", link: int | str | None = None,
+                imperfect: Imperfections | None = None, motion_seed: int | None = None) -> Recording:
     """The robot moving with nothing touching it."""
-    world, tracker = moving_world([], noise, robot)
+    world, tracker = moving_world([], noise, robot, imperfect, motion_seed)
     return world.run(duration, tracker, progress=progress)
 
 

@@ -26,6 +26,7 @@ from vfsensor.errors import InputError, ModelError
 from vfsensor.model import RobotModel
 from vfsensor.progress import bar
 from vfsensor.robots import BUNDLED
+from vfsensor.sim.imperfect import Imperfections
 
 Array = NDArray[np.float64]
 # Geoms collide by these bits: robot links touch pushing bodies, never each other or the floor.
@@ -101,10 +102,13 @@ class World:
         dt: sample period of the joint signals [s].
         substeps: physics steps per sample (RK4 integration).
         noise: sensor imperfections of the recorded signals.
+        imperfect: how the true robot differs from ``robot``'s URDF (friction, rotor inertia,
+            inertial errors, an unmodelled tool, torque offsets and scale); None: exactly it.
     """
 
     def __init__(self, robot: str | RobotModel = "lwr4", agents: Sequence[Agent] = (),
-                 dt: float = 1e-3, substeps: int = 4, noise: SensorNoise | None = None) -> None:
+                 dt: float = 1e-3, substeps: int = 4, noise: SensorNoise | None = None,
+                 imperfect: Imperfections | None = None) -> None:
         self.robot = RobotModel.load(robot)
         self.n = self.robot.n
         if not dt > 0 or substeps < 1:
@@ -119,6 +123,9 @@ class World:
         for mesh in spec.meshes:  # URDF meshes are often open or inconsistently wound
             mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
         self._scene(spec)
+        self.imperfect = imperfect
+        if imperfect is not None:
+            imperfect.build(spec, self.robot)
         for agent in self.agents:
             agent.build(spec, self)
         self.spec = spec
@@ -209,6 +216,8 @@ class World:
         self.tau = np.clip(tau, -self.robot.effort_limit, self.robot.effort_limit)
         total = np.zeros(self.n)
         for _ in range(self.substeps):
+            if self.imperfect is not None:  # the drives' own friction: not an external torque
+                self.data.ctrl[: self.n] = tau - self.imperfect.friction(self.data.qvel[: self.n])
             self.data.qfrc_applied[:] = 0.0
             for agent in self.agents:
                 agent.apply(self)
@@ -220,6 +229,8 @@ class World:
     def measure(self) -> tuple[Array, Array, Array]:
         """What the sensors report now: q [rad], dq [rad/s], applied tau [Nm]."""
         nz, q, dq, tau = self.noise, self.q, self.dq, self.tau.copy()
+        if self.imperfect is not None:
+            tau = self.imperfect.measured(tau)
         if nz.encoder_resolution > 0:
             q = np.round(q / nz.encoder_resolution) * nz.encoder_resolution
         if nz.velocity_std > 0:
