@@ -268,8 +268,6 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
         InputError: a recording that cannot support the fit (too short, a joint that never
             moves, inconsistent shapes, NaNs); a warning for a short one or a contact in it.
     """
-    from scipy.optimize import lsq_linear
-
     from vfsensor.progress import bar
 
     model = RobotModel.load(robot)
@@ -307,7 +305,10 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     model._kinematics_of = None
     Ys = np.array(rows)  # (T, n, 10 n)
     b = np.array(rhs)  # (T, n)
-    blocks, names = _design(Ys, dq_f[train], ddq_f[train], tau_f[train], n, links, current)
+    # the Coulomb term is a step at a reversal: its feature is the step filtered as the torque
+    # is (the step of the filtered velocity would be sharper than the filtered torque's)
+    coulomb_f = _lowpass(np.tanh(dq / SMOOTHING), fs)
+    blocks, names = _design(Ys, dq_f[train], ddq_f[train], tau_f[train], coulomb_f[train], n, links, current)
     A = np.concatenate(blocks, axis=2)  # (T, n, p)
     prior, lower, upper = _prior(model, nominal, names, links)
 
@@ -316,16 +317,27 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     w = 1.0 / np.maximum(b.std(axis=0), 1e-3)
     x = np.zeros(A.shape[2])
     for _ in range(3):
-        x = _solve(A, b, w, prior, lower, upper, lsq_linear)
+        R, c = _compress(A, b, w, prior)
+        x = _bounded(R, c, lower / prior, upper / prior) * prior
         misfit = b - np.einsum("tjp,p->tj", A, x)
         w = 1.0 / np.maximum(np.sqrt((misfit**2).mean(axis=0)), 1e-3)
     cols = np.array([i for kind, i in names if kind == "link"], dtype=np.intp)
-    inertias, notes = _consistent_links(nominal, x[: len(cols)], cols, n)
-    if notes:  # links scaled back to consistency: the drives refit around them
-        kept = (inertias - nominal).ravel()[cols]
-        rest = slice(len(cols), A.shape[2])
-        x = np.concatenate([kept, _solve(A[:, :, rest], b - A[:, :, : len(cols)] @ kept, w, prior[rest],
-                                         lower[rest], upper[rest], lsq_linear)])
+    first = n - len(cols) // 10  # the first fitted link (0-based)
+    # every link a physical body: one whose fit is not is moved to the nearest one (its
+    # pseudo-inertia's negative eigenvalues raised to zero: such a fit strays in directions
+    # the motion hardly excites) and held there while the rest is fitted again
+    held: dict[int, Array] = {}
+    for _ in range(n + 1):
+        inertias = nominal.copy()
+        inertias[first:] += x[: len(cols)].reshape(-1, 10)
+        odd = [i for i in range(first, n) if i not in held and not consistent(inertias[i])]
+        if not odd:
+            break
+        held |= {i: _nearest_body(inertias[i]) for i in odd}
+        x = _fit_holding(A, b, w, prior, lower, upper, nominal, first, held)
+    for i, params in held.items():
+        inertias[i] = params
+    notes = [f"link {i + 1}: the fit was no physical body; moved to the nearest one" for i in sorted(held)]
     drives = _drives(x, names, n)
     cal = Calibration(model.name, urdf_hash(model), recording, datetime.now(timezone.utc).isoformat(timespec="seconds"),
                       torque, inertias, drives["viscous"], drives["coulomb"], drives["offset"],
@@ -369,7 +381,7 @@ def _lowpass(x: Array, fs: float) -> Array:
     return sosfiltfilt(butter(4, cutoff, fs=fs, output="sos"), x, axis=0)
 
 
-def _design(Y: Array, dq: Array, ddq: Array, tau: Array, n: int, links: bool,
+def _design(Y: Array, dq: Array, ddq: Array, tau: Array, coulomb: Array, n: int, links: bool,
             current: bool) -> tuple[list[Array], list[tuple[str, int]]]:
     """The regression's column blocks (T, n, p_i) and each column's (kind, index)."""
     T = len(Y)
@@ -382,7 +394,7 @@ def _design(Y: Array, dq: Array, ddq: Array, tau: Array, n: int, links: bool,
         out[:, np.arange(n), np.arange(n)] = values
         return out
 
-    per_joint = [("viscous", dq), ("coulomb", np.tanh(dq / SMOOTHING)), ("offset", np.ones((T, n)))]
+    per_joint = [("viscous", dq), ("coulomb", coulomb), ("offset", np.ones((T, n)))]
     if current:  # k tau_m = ... : the scale's correction dk enters as -dk tau_m
         per_joint += [("rotor", ddq), ("scale", -tau)]
     for kind, values in per_joint:
@@ -430,40 +442,51 @@ def _prior(model: RobotModel, nominal: Array, names: list[tuple[str, int]],
     return np.array(std), np.array(lower), np.array(upper)
 
 
-def _solve(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array, lsq_linear: Any) -> Array:
-    """argmin sum_t |W (A_t x - b_t)|^2 + |x / prior|^2 within the bounds, in columns scaled to
-    unit prior (so the solver sees a well-conditioned problem)."""
+def _compress(A: Array, b: Array, w: Array, prior: Array) -> tuple[Array, Array]:
+    """The fit sum_t |W (A_t x - b_t)|^2 + |x / prior|^2 in the unknowns z = x / prior, reduced
+    to the equivalent |R z - c|^2 of p rows (R (p, p) upper triangular, c (p,)), by the
+    Cholesky factor of its normal equations (the prior keeps them well conditioned)."""
     p = A.shape[2]
     Aw = (A * w[None, :, None]).reshape(-1, p) * prior[None, :]
-    bw = (b * w[None, :]).ravel()
-    M = np.vstack([Aw, np.eye(p)])
-    rhs = np.concatenate([bw, np.zeros(p)])
-    result = lsq_linear(M, rhs, bounds=(lower / prior, upper / prior), method="bvls" if p <= 200 else "trf")
-    return np.asarray(result.x) * prior
+    R = np.linalg.cholesky(Aw.T @ Aw + np.eye(p)).T
+    c = np.linalg.solve(R.T, Aw.T @ (b * w[None, :]).ravel())
+    return R, c
 
 
-def _consistent_links(nominal: Array, x: Array, cols: NDArray[np.intp], n: int) -> tuple[Array, list[str]]:
-    """The links' (n, 10) parameters after the fit (x: the corrections of the columns
-    ``cols`` of the flattened parameters), each scaled back toward the URDF's until it is
-    physically consistent (the URDF's own are); notes naming those scaled."""
-    out = nominal.copy()
-    flat = np.zeros(10 * n)
-    flat[cols] = x
-    delta = flat.reshape(n, 10)
-    notes = []
-    for i in range(n):
-        if not delta[i].any():
-            continue
-        if consistent(nominal[i] + delta[i]):
-            out[i] = nominal[i] + delta[i]
-            continue
-        lo, hi = 0.0, 1.0  # bisection on the share of the correction kept
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if consistent(nominal[i] + mid * delta[i]) else (lo, mid)
-        out[i] = nominal[i] + lo * delta[i]
-        notes.append(f"link {i + 1}: the fitted inertia was not physically consistent; {lo:.0%} of its correction kept")
-    return out, notes
+def _bounded(R: Array, c: Array, lower: Array, upper: Array) -> Array:
+    """argmin |R z - c| within the bounds."""
+    from scipy.optimize import lsq_linear
+
+    return np.asarray(lsq_linear(R, c, bounds=(lower, upper), method="bvls").x)
+
+
+def _fit_holding(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array, nominal: Array,
+                 first: int, held: dict[int, Array]) -> Array:
+    """The fit's unknowns x with the ``held`` links' parameters fixed at the given values."""
+    x = np.zeros(A.shape[2])
+    fixed = np.zeros(A.shape[2], dtype=bool)
+    for i, params in held.items():
+        part = slice(10 * (i - first), 10 * (i - first) + 10)
+        x[part], fixed[part] = params - nominal[i], True
+    free = ~fixed
+    R, c = _compress(A[:, :, free], b - A[:, :, fixed] @ x[fixed], w, prior[free])
+    x[free] = _bounded(R, c, lower[free] / prior[free], upper[free] / prior[free]) * prior[free]
+    return x
+
+
+def _nearest_body(p: Array) -> Array:
+    """The physically consistent parameters nearest to ``p`` (10, Pinocchio's order): its
+    pseudo-inertia with the negative eigenvalues raised to a small floor."""
+    I = _inertia_matrix(p)
+    J = np.empty((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = p[1:4]
+    J[3, 3] = p[0]
+    values, vectors = np.linalg.eigh(J)
+    J = (vectors * np.maximum(values, 1e-9 * max(float(values.max()), 1e-9))) @ vectors.T
+    S = J[:3, :3]
+    I = np.trace(S) * np.eye(3) - S
+    return np.array([J[3, 3], *J[:3, 3], I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
 
 
 def _drives(x: Array, names: list[tuple[str, int]], n: int) -> dict[str, Array]:
@@ -477,12 +500,17 @@ def _drives(x: Array, names: list[tuple[str, int]], n: int) -> dict[str, Array]:
 def residuals(robot: RobotModel, t: Array, q: Array, dq: Array, tau: Array, gain: float,
               calibration: Calibration | None = None, progress: bool = False) -> Array:
     """The observer's residual (N, n) [Nm] over a recording, with the URDF model or calibrated."""
+    from vfsensor.progress import bar
+
     if calibration is None:
         observer = MomentumObserver(robot, gain)
     else:
         observer = MomentumObserver(calibration.model(robot), gain, calibration.friction(),
                                     torque_scale=calibration.torque_scale)
-    return observer.run(t, q, tau, dq, progress=progress)
+    block = 2048  # samples at once (inputs checked by the caller): the observer's offline fast path
+    out = [observer.step_many(t[i: i + block], q[i: i + block], tau[i: i + block], dq[i: i + block])[0]
+           for i in bar(range(0, len(t), block), "residual", progress)]
+    return np.concatenate(out)
 
 
 def filtered_acceleration(t: Array, dq: Array, gain: float) -> Array:

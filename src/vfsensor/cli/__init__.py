@@ -13,7 +13,8 @@ from typing import Any, NoReturn
 
 from vfsensor.errors import VfsensorError, VfsensorWarning
 
-COMMANDS = ["simulate", "residual", "estimate", "validate", "localize", "demo", "bench", "robots", "plot", "config"]
+COMMANDS = ["simulate", "calibrate", "residual", "estimate", "validate", "localize", "demo", "bench", "robots", "plot",
+            "config"]
 
 
 class _Parser(argparse.ArgumentParser):

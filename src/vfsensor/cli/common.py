@@ -101,8 +101,27 @@ def add_observer(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--coulomb", default="0", help="Coulomb friction [Nm], one or n values")
     parser.add_argument("--joint-states", default="/joint_states", metavar="TOPIC",
                         help="the sensor_msgs/JointState topic when the log is a ROS bag (default /joint_states)")
+    add_calibration(parser)
     parser.add_argument("--tolerate-faults", action="store_true",
                         help="skip samples with bad values in the log (marked valid = 0) instead of stopping")
+
+
+def add_calibration(parser: argparse.ArgumentParser) -> None:
+    """``--calibration CAL.toml`` (from ``vfsensor calibrate``)."""
+    parser.add_argument("--calibration", default=None, metavar="CAL.toml",
+                        help="a calibration of this robot from free motion (vfsensor calibrate): its model, friction, "
+                             "offsets and thresholds")
+
+
+def load_calibration(args: argparse.Namespace, robot: RobotModel) -> Any:
+    """The Calibration of ``--calibration`` checked against ``robot``, or None."""
+    if getattr(args, "calibration", None) is None:
+        return None
+    from vfsensor.calibration import Calibration
+
+    cal = Calibration.load(args.calibration)
+    cal.check(robot)
+    return cal
 
 
 def floats(text: str, name: str) -> np.ndarray:
@@ -137,7 +156,10 @@ def make_sensor(args: argparse.Namespace, robot: RobotModel, **options: Any) -> 
     coulomb = per_joint(args.coulomb, "--coulomb", robot.n)
     friction = JointFriction(viscous, coulomb) if np.any(viscous) or np.any(coulomb) else None
     gain = per_joint(args.gain, "--gain", robot.n, positive=True)
-    return VirtualForceSensor(robot, gain=gain, friction=friction, **options)
+    calibration = options.pop("calibration", None) or load_calibration(args, robot)
+    if calibration is not None and friction is not None:
+        raise InputError("--viscous and --coulomb come from --calibration: give one or the other")
+    return VirtualForceSensor(robot, gain=gain, friction=friction, calibration=calibration, **options)
 
 
 def run_to_table(args: argparse.Namespace, sensor: VirtualForceSensor, frames: Any = None,

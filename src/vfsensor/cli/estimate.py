@@ -55,8 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "squares (default map)")
     p.add_argument("--force-scale", type=float, default=50.0,
                    help="size of the forces one expects [N], the prior of --method map (default 50)")
-    p.add_argument("--threshold", type=float, default=1.0, help="detection threshold r_t [Nm] (default 1.0)")
-    p.add_argument("--mode", choices=MODES, default="norm", help="threshold the residual norm or each joint")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="detection threshold r_t [Nm] (default 1.0; with --calibration, its thresholds)")
+    p.add_argument("--mode", choices=MODES, default=None,
+                   help="threshold the residual norm or each joint (default norm; with --calibration, joint)")
     p.add_argument("--collision-threshold", type=float, default=2.0,
                    help="high-pass residual norm [Nm] above which a contact is a collision (default 2.0)")
     p.add_argument("--highpass", type=float, default=15.0, help="classification high-pass cut-off [Hz] (default 15)")
@@ -85,23 +87,33 @@ def run(args: argparse.Namespace) -> None:
     import numpy as np
 
     from vfsensor._checks import scalar
+    from vfsensor.cli.common import load_calibration
     from vfsensor.detection import ContactDetector
     from vfsensor.model import RobotModel
 
     robot = RobotModel.load(args.robot)
+    calibration = load_calibration(args, robot)
     contacts = [parse_contact(c, robot) for c in args.contact]
     std = None if args.residual_std is None else per_joint(args.residual_std, "--residual-std", robot.n)
     if not (np.isfinite(args.tare) and args.tare >= 0):
         raise InputError(f"--tare must be a duration >= 0 s, got {args.tare}")
-    detector = ContactDetector(robot.n, args.threshold if args.mode == "norm" else np.full(robot.n, args.threshold),
-                               mode=args.mode, collision_threshold=args.collision_threshold,
-                               highpass_cutoff=args.highpass)
+    classes = {"collision_threshold": args.collision_threshold, "highpass_cutoff": args.highpass}
+    if calibration is None:
+        threshold, mode = 1.0 if args.threshold is None else args.threshold, args.mode or "norm"
+        detector = ContactDetector(robot.n, threshold if mode == "norm" else np.full(robot.n, threshold),
+                                   mode=mode, **classes)
+    elif args.threshold is not None or args.mode not in (None, "joint"):
+        raise InputError("--calibration sets the detection thresholds (per joint, following the motion): "
+                         "give --threshold and --mode without it")
+    else:
+        detector = calibration.detector(**classes)
     seeing = args.recording is not None or args.hands is not None
     if contacts and (args.localize != "none" or seeing):
         raise InputError("--localize, --recording and --hands locate contacts when no --contact is given; "
                          "give one or the other")
     camera, frames = _frames(args, robot) if seeing else (None, None)
-    sensor = make_sensor(args, robot, detector=detector, residual_std=std, full_wrench=args.full_wrench,
+    sensor = make_sensor(args, robot, detector=detector, residual_std=std, calibration=calibration,
+                         full_wrench=args.full_wrench,
                          method=args.method, force_scale=args.force_scale, camera=camera, cross_check=seeing,
                          locate=seeing or args.localize == "residual",
                          contact_friction=scalar(args.contact_friction, "--contact-friction", 0.0))

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import argparse
 
-from vfsensor.cli.common import add_robot
+from vfsensor.cli.common import add_calibration, add_robot, load_calibration
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("localize", help="contact points on the robot from a depth-camera recording")
     p.add_argument("recording", help="recording folder (camera.json, frames.csv, depth files)")
     add_robot(p)
+    add_calibration(p)
     p.add_argument("--hands", help="tracked hand positions CSV (t, h1_x..h1_z[, h2_x..h2_z]); "
                                    "default: the recording's hands.csv if --use-tracker, else found in the depth")
     p.add_argument("--use-tracker", action="store_true", help="use the recording's own hands.csv")
@@ -32,6 +33,7 @@ def run(args: argparse.Namespace) -> None:
     from vfsensor.progress import bar
 
     robot = RobotModel.load(args.robot)
+    load_calibration(args, robot)  # (a camera locates by geometry alone: refused only if for another robot)
     rec = read_recording(args.recording, robot.n, hands=args.hands)
     use_hands = rec.hands is not None and (args.hands is not None or args.use_tracker)
     perception = DepthPerception(robot, rec.camera, max_distance=args.max_distance)

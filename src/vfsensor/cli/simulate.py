@@ -23,6 +23,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", choices=["none", "realistic"], default="none",
                    help="sensor imperfections: encoder quantization, velocity and torque noise, depth noise")
     p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--imperfect", type=int, default=None, metavar="SEED",
+                   help="simulate a robot that differs from its URDF as a real one does (friction, links 10-20 %% "
+                        "off, an unmodelled tool, torque offsets), drawn from SEED; the true values are written "
+                        "beside the log as LOG.imperfect.toml")
+    p.add_argument("--torque", choices=("sensor", "current"), default="sensor",
+                   help="with --imperfect: joint torque sensors, or motor currents (rotor inertia and a torque "
+                        "constant error too)")
+    p.add_argument("--motion", type=int, default=None, metavar="SEED",
+                   help="another smooth motion of the moving scenarios, drawn from SEED (an excitation for "
+                        "calibration; default: the fixed test motion)")
     p.set_defaults(run=run)
 
 
@@ -57,7 +67,19 @@ def run(args: argparse.Namespace) -> None:
     if args.link is not None and args.scenario != "push":
         raise InputError(f"--link is an option of the 'push' scenario, not of {args.scenario!r}")
     noise = SensorNoise.realistic(args.seed) if args.noise == "realistic" else None
-    extra = {"link": robot.link_index(args.link)} if args.link is not None else {}
-    recording = chosen.run(args.duration or chosen.duration, noise, True, robot, **extra)
+    extra: dict = {"link": robot.link_index(args.link)} if args.link is not None else {}
+    imperfect = None
+    if args.imperfect is not None:
+        from vfsensor.sim.imperfect import Imperfections
+
+        if args.imperfect < 0:
+            raise InputError(f"--imperfect must be a seed >= 0, got {args.imperfect}")
+        imperfect = Imperfections.draw(robot, args.imperfect, current=args.torque == "current")
+    elif args.torque != "sensor":
+        raise InputError("--torque describes an --imperfect robot's torque sensing: give --imperfect SEED too")
+    recording = chosen.run(args.duration or chosen.duration, noise, True, robot, imperfect=imperfect,
+                           motion_seed=args.motion, **extra)
     write_table(args.out, recording.columns())
     print(f"wrote {len(recording.t)} samples to {args.out}")
+    if imperfect is not None:
+        print(f"wrote the true robot's differences to {imperfect.save(f'{args.out}.imperfect.toml')}")

@@ -16,9 +16,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vfsensor.model import RobotModel
+from vfsensor.observer import JointFriction, MomentumObserver
 
 Array = NDArray[np.float64]
 SMOOTHING = 0.01  # [rad/s] the Coulomb term's tanh velocity (as JointFriction's default)
@@ -98,6 +101,24 @@ class Imperfections:
     def measured(self, tau: Array) -> Array:
         """What the torque sensing reports [Nm] when the drives apply ``tau`` [Nm]."""
         return self.torque_scale * tau + self.offset
+
+    def observer(self, world: Any, gain: Any = 50.0) -> MomentumObserver:
+        """The observer that knows this robot exactly: the inertias of ``world``'s compiled
+        MuJoCo bodies (each link with what is fixed to it, the tool included), the rotor
+        inertia, friction, offsets and scale. Its residual on the recorded signals is the
+        floor a calibration can reach: the sensor noise as it shows in the residual."""
+        robot: RobotModel = world.robot
+        inertias = []
+        for i in range(1, robot.n + 1):
+            body = world.link_body[i]
+            R = Rotation.from_quat(world.model.body_iquat[body], scalar_first=True).as_matrix()
+            inertias.append(pin.Inertia(float(world.model.body_mass[body]), np.array(world.model.body_ipos[body]),
+                                        R @ np.diag(world.model.body_inertia[body]) @ R.T))
+        true = robot.with_inertias(inertias)
+        true.pin.armature = self.rotor_inertia.copy()
+        true.data = true.pin.createData()
+        friction = JointFriction(self.viscous, self.coulomb, SMOOTHING, offset=self.offset / self.torque_scale)
+        return MomentumObserver(true, gain, friction, torque_scale=1.0 / self.torque_scale)
 
     def save(self, path: str | Path) -> Path:
         """Write the true values as TOML beside a simulated log (units as the attributes)."""
