@@ -48,11 +48,13 @@ from vfsensor.observer import JointFriction, MomentumObserver
 Array = NDArray[np.float64]
 FORMAT = 1  # the CAL.toml layout's version
 SMOOTHING = 0.01  # [rad/s] the Coulomb term's tanh velocity
+CUTOFF = 10.0  # [Hz] the fit's low-pass: the motion's band, well above an excitation's
 FIT_RATE = 200.0  # [Hz] the fit's samples, at most (the signals are filtered well below)
 HELD_OUT = 0.25  # the last quarter of the recording checks the fit
 MIN_DURATION = 5.0  # [s] below this a recording cannot support a fit
 SHORT = 30.0  # [s] below this: a warning, the prior decides much
 MIN_TRAVEL = 0.05  # [rad] a joint that moves less cannot show its friction or inertia
+SCALE_PRIOR = 0.05  # std of a motor-current robot's torque constants about the nominal ones
 LINK_PRIOR = 0.2  # relative std of each link's inertial parameters about the URDF
 FALSE_ALARMS = 1.0  # [1/h] the stated false-alarm rate of the thresholds
 MIN_SIGMA = 4.0  # the thresholds' noise multiple never falls below this
@@ -297,31 +299,43 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     train = use[t[use] < split]
 
     nominal = np.array([p.toDynamicParameters() for p in list(model.pin.inertias)[1:]])  # (n, 10)
-    rows, rhs = [], []
+    rows, rhs, urdf = [], [], []
     for k in bar(train.tolist(), "regressor", progress):
         Y = pin.computeJointTorqueRegressor(model.pin, model.data, q[k], dq_f[k], ddq_f[k])
         rows.append(Y)
-        rhs.append(tau_f[k] - Y @ nominal.ravel())  # measured minus the URDF's inverse dynamics
+        urdf.append(Y @ nominal.ravel())  # the URDF's inverse dynamics
+        rhs.append(tau_f[k] - urdf[-1])
     model._kinematics_of = None
     Ys = np.array(rows)  # (T, n, 10 n)
     b = np.array(rhs)  # (T, n)
     # the Coulomb term is a step at a reversal: its feature is the step filtered as the torque
     # is (the step of the filtered velocity would be sharper than the filtered torque's)
     coulomb_f = _lowpass(np.tanh(dq / SMOOTHING), fs)
-    blocks, names = _design(Ys, dq_f[train], ddq_f[train], tau_f[train], coulomb_f[train], n, links, current)
+    blocks, names = _design(Ys, dq_f[train], ddq_f[train], np.array(urdf), coulomb_f[train], n, links, current)
     A = np.concatenate(blocks, axis=2)  # (T, n, p)
     prior, lower, upper = _prior(model, nominal, names, links)
 
     # weighted, regularized least squares: rows per joint weighted by the misfit's spread,
-    # re-estimated once from the first fit (joints differ by orders of magnitude in torque)
-    w = 1.0 / np.maximum(b.std(axis=0), 1e-3)
+    # re-estimated from each fit (joints differ by orders of magnitude in torque); a torque
+    # scale s multiplies the links' corrections too (s Y dpi): their rows scaled by the last s
+    cols = np.array([i for kind, i in names if kind == "link"], dtype=np.intp)
+    scales = [p for p, (kind, _) in enumerate(names) if kind == "scale"]
+    # The fit's samples are not independent (the signals are filtered to CUTOFF): the data
+    # count as span * 2 * CUTOFF samples, so that the prior keeps its say where the motion
+    # tells little (a scale against the masses, say).
+    share = math.sqrt(min(1.0, (t[train[-1]] - t[train[0]]) * 2.0 * CUTOFF / len(train)))
+    w = share / np.maximum(b.std(axis=0), 1e-3)
     x = np.zeros(A.shape[2])
     for _ in range(3):
         R, c = _compress(A, b, w, prior)
         x = _bounded(R, c, lower / prior, upper / prior) * prior
         misfit = b - np.einsum("tjp,p->tj", A, x)
-        w = 1.0 / np.maximum(np.sqrt((misfit**2).mean(axis=0)), 1e-3)
-    cols = np.array([i for kind, i in names if kind == "link"], dtype=np.intp)
+        w = share / np.maximum(np.sqrt((misfit**2).mean(axis=0)), 1e-3)
+    fixed = np.zeros(A.shape[2], dtype=bool)
+    if scales:  # the links' rows times the scale found, the scale held: the fit exact, not to first order
+        A[:, :, : len(cols)] *= (1.0 + x[scales])[None, :, None]
+        fixed[scales] = True
+        x = _fit_holding(A, b, w, prior, lower, upper, x, fixed)
     first = n - len(cols) // 10  # the first fitted link (0-based)
     # every link a physical body: one whose fit is not is moved to the nearest one (its
     # pseudo-inertia's negative eigenvalues raised to zero: such a fit strays in directions
@@ -334,14 +348,18 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
         if not odd:
             break
         held |= {i: _nearest_body(inertias[i]) for i in odd}
-        x = _fit_holding(A, b, w, prior, lower, upper, nominal, first, held)
+        for i in odd:
+            part = slice(10 * (i - first), 10 * (i - first) + 10)
+            x[part], fixed[part] = held[i] - nominal[i], True
+        x = _fit_holding(A, b, w, prior, lower, upper, x, fixed)
     for i, params in held.items():
         inertias[i] = params
     notes = [f"link {i + 1}: the fit was no physical body; moved to the nearest one" for i in sorted(held)]
     drives = _drives(x, names, n)
+    s = 1.0 + drives["scale"]  # measured / true torque
     cal = Calibration(model.name, urdf_hash(model), recording, datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                      torque, inertias, drives["viscous"], drives["coulomb"], drives["offset"],
-                      1.0 + drives["scale"], drives["rotor"], gain, np.zeros((3, n)), np.ones(n), np.zeros(n),
+                      torque, inertias, drives["viscous"] / s, drives["coulomb"] / s, drives["offset"] / s,
+                      1.0 / s, drives["rotor"] / s, gain, np.zeros((3, n)), np.ones(n), np.zeros(n),
                       np.zeros(n), np.zeros(n), float(false_alarm_rate), notes=notes)
     _spread(cal, model, t, q, dq, tau, split, progress)
     return cal
@@ -377,13 +395,20 @@ def _check_recording(model: RobotModel, t: Array, q: Array) -> None:
 def _lowpass(x: Array, fs: float) -> Array:
     from scipy.signal import butter, sosfiltfilt
 
-    cutoff = min(10.0, 0.2 * fs)  # [Hz] the motion's band, well above an excitation's
+    cutoff = min(CUTOFF, 0.2 * fs)
     return sosfiltfilt(butter(4, cutoff, fs=fs, output="sos"), x, axis=0)
 
 
-def _design(Y: Array, dq: Array, ddq: Array, tau: Array, coulomb: Array, n: int, links: bool,
+def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, coulomb: Array, n: int, links: bool,
             current: bool) -> tuple[list[Array], list[tuple[str, int]]]:
-    """The regression's column blocks (T, n, p_i) and each column's (kind, index)."""
+    """The regression's column blocks (T, n, p_i) and each column's (kind, index).
+
+    A motor-current robot measures s_j times the torque: tau_m = s (tau_URDF + Y dpi + ...),
+    fitted first as tau_m - tau_URDF = ds tau_URDF + Y dpi + ..., then with s held and the
+    links' rows times s (exact), the friction, offset and rotor inertia in measured units
+    (divided by s afterwards).
+    The scale multiplies the model's torque, not the noisy measured one: a fit of k tau_m
+    would shrink k to shrink the noise."""
     T = len(Y)
     first = 0 if links else n - 1
     blocks = [Y[:, :, 10 * first:]]
@@ -396,7 +421,7 @@ def _design(Y: Array, dq: Array, ddq: Array, tau: Array, coulomb: Array, n: int,
 
     per_joint = [("viscous", dq), ("coulomb", coulomb), ("offset", np.ones((T, n)))]
     if current:  # k tau_m = ... : the scale's correction dk enters as -dk tau_m
-        per_joint += [("rotor", ddq), ("scale", -tau)]
+        per_joint += [("rotor", ddq), ("scale", urdf)]
     for kind, values in per_joint:
         blocks.append(diagonal(values))
         names += [(kind, j) for j in range(n)]
@@ -434,8 +459,8 @@ def _prior(model: RobotModel, nominal: Array, names: list[tuple[str, int]],
         elif kind == "rotor":
             std.append(0.01 * size[i])
             lo = 0.0
-        else:  # scale
-            std.append(0.2)
+        else:  # scale: measured / true torque - 1
+            std.append(SCALE_PRIOR)
             lo, hi = -0.5, 1.0
         lower.append(lo)
         upper.append(hi)
@@ -448,8 +473,8 @@ def _compress(A: Array, b: Array, w: Array, prior: Array) -> tuple[Array, Array]
     Cholesky factor of its normal equations (the prior keeps them well conditioned)."""
     p = A.shape[2]
     Aw = (A * w[None, :, None]).reshape(-1, p) * prior[None, :]
-    R = np.linalg.cholesky(Aw.T @ Aw + np.eye(p)).T
-    c = np.linalg.solve(R.T, Aw.T @ (b * w[None, :]).ravel())
+    R: Array = np.linalg.cholesky(Aw.T @ Aw + np.eye(p)).T
+    c: Array = np.linalg.solve(R.T, Aw.T @ (b * w[None, :]).ravel())
     return R, c
 
 
@@ -460,18 +485,14 @@ def _bounded(R: Array, c: Array, lower: Array, upper: Array) -> Array:
     return np.asarray(lsq_linear(R, c, bounds=(lower, upper), method="bvls").x)
 
 
-def _fit_holding(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array, nominal: Array,
-                 first: int, held: dict[int, Array]) -> Array:
-    """The fit's unknowns x with the ``held`` links' parameters fixed at the given values."""
-    x = np.zeros(A.shape[2])
-    fixed = np.zeros(A.shape[2], dtype=bool)
-    for i, params in held.items():
-        part = slice(10 * (i - first), 10 * (i - first) + 10)
-        x[part], fixed[part] = params - nominal[i], True
+def _fit_holding(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array, x: Array,
+                 fixed: NDArray[np.bool_]) -> Array:
+    """The fit's unknowns with those marked ``fixed`` held at their values in ``x``."""
+    out = x.copy()
     free = ~fixed
     R, c = _compress(A[:, :, free], b - A[:, :, fixed] @ x[fixed], w, prior[free])
-    x[free] = _bounded(R, c, lower[free] / prior[free], upper[free] / prior[free]) * prior[free]
-    return x
+    out[free] = _bounded(R, c, lower[free] / prior[free], upper[free] / prior[free]) * prior[free]
+    return out
 
 
 def _nearest_body(p: Array) -> Array:
