@@ -473,8 +473,8 @@ def _compress(A: Array, b: Array, w: Array, prior: Array) -> tuple[Array, Array]
     Cholesky factor of its normal equations (the prior keeps them well conditioned)."""
     p = A.shape[2]
     Aw = (A * w[None, :, None]).reshape(-1, p) * prior[None, :]
-    R: Array = np.linalg.cholesky(Aw.T @ Aw + np.eye(p)).T
-    c: Array = np.linalg.solve(R.T, Aw.T @ (b * w[None, :]).ravel())
+    R = np.asarray(np.linalg.cholesky(Aw.T @ Aw + np.eye(p)).T, dtype=float)
+    c = np.asarray(np.linalg.solve(R.T, Aw.T @ (b * w[None, :]).ravel()), dtype=float)
     return R, c
 
 
