@@ -12,7 +12,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from scipy.spatial.transform import Rotation
 
-from vfsensor.errors import InputError, LogFormatError, OutputError
+from vfsensor.errors import InputError, LogFormatError, OutputError, VfsensorWarning
 from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, read_bag, rosbags_factory, write_joint_states
 from vfsensor.io.log import Log, read_log
 from vfsensor.io.table import read_table, write_table
@@ -116,7 +116,8 @@ def test_no_effort_wrong_topic_and_no_velocities(tmp_path: Path, lwr4: RobotMode
 
 def test_split_publishers_merged_and_zero_stamps(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -> None:
     """Joints 1-4 (with a gripper) and 5-7 in separate messages, the second part sometimes
-    first, one part lost; header stamps zero in a second bag (receive time used)."""
+    first, one part lost (named, or skipped when tolerated); header stamps zero in a second
+    bag (receive time used)."""
     make, n, N = rosbags_factory(), lwr4.n, 50
     log = csv_log
     lost = 20
@@ -145,7 +146,11 @@ def test_split_publishers_merged_and_zero_stamps(tmp_path: Path, lwr4: RobotMode
                     if i == lost and not extra:
                         continue
                     w.write(c, ns + 1000, message(i, js, 0 if zero else ns, extra))
-    split = read_bag(tmp_path / "split", lwr4)
+    with pytest.raises(LogFormatError, match=r"split /joint_states: message 40 \(t = 1\.020000000 s\) lacks "
+                                             r"joint\(s\) lwr_joint_5, lwr_joint_6, lwr_joint_7 of the robot"):
+        read_bag(tmp_path / "split", lwr4)
+    with pytest.warns(VfsensorWarning, match=r"skipped 1 of 99 messages \(tolerated faults: 1 lacking a joint\)"):
+        split = read_bag(tmp_path / "split", lwr4, tolerate_faults=True)
     keep = np.arange(N) != lost
     np.testing.assert_allclose(split.t, 1 + log.t[:N][keep], atol=1e-12)
     np.testing.assert_array_equal(split.q, log.q[:N][keep])

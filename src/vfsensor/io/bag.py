@@ -22,6 +22,7 @@ import os
 import shutil
 import struct
 import tempfile
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace, TracebackType
@@ -36,8 +37,8 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from vfsensor.errors import InputError, LogFormatError, OutputError
-from vfsensor.io.log import Log, check_time
+from vfsensor.errors import InputError, LogFormatError, OutputError, VfsensorWarning
+from vfsensor.io.log import Log, _Checks, _Layout, check_time
 from vfsensor.model import RobotModel
 from vfsensor.ros.adapter import (
     JOINT_STATE_TYPES,
@@ -67,8 +68,16 @@ def is_bag(path: str | Path) -> bool:
 
 
 def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states", chunk_size: int = 65536,
-             tolerance: float = 0.0) -> Iterator[Log]:
+             tolerance: float = 0.0, tolerate_faults: bool = False) -> Iterator[Log]:
     """The joint signals of a bag, as consecutive logs of at most ``chunk_size`` samples.
+
+    The samples are checked as a table's rows are (``vfsensor.io.log``): finite values,
+    positions within the joint limits, possible velocities and torques, stamps increasing
+    strictly, at least two samples; and every message must complete a sample (a message
+    lacking a joint of the robot that no other message at its stamp gives is a fault). A
+    fault is a LogFormatError naming the message (its index from 0 among the topic's
+    messages, and its stamp), unless ``tolerate_faults``: then the faulty samples are
+    skipped, and counted in one VfsensorWarning at the end.
 
     Args:
         path: a ROS 2 bag folder (MCAP or SQLite3), a ``.mcap``/``.db3`` file, or a ROS 1 ``.bag``.
@@ -76,6 +85,7 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
         topic: the ``sensor_msgs/JointState`` topic.
         chunk_size: samples per yielded log (memory stays flat in the bag's length).
         tolerance: largest stamp difference [s] of messages that split one sample's joints.
+        tolerate_faults: skip faulty samples instead of raising.
 
     Yields:
         ``Log(t (N,) [s], q (N, n) [rad], tau (N, n) [Nm], dq (N, n) [rad/s] or None)``; the
@@ -85,7 +95,7 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
 
     Raises:
         LogFormatError: an unreadable bag, no such topic, a joint of the robot missing (named),
-        no effort, non-finite values.
+        no effort, or a faulty message (named by index and stamp).
     """
     path = Path(path)
     where = f"{path} {topic}"
@@ -94,7 +104,11 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
     if not path.exists():
         raise LogFormatError(f"bag not found: {path} (give a ROS 2 bag folder, a .mcap or .db3 file, "
                              "or a ROS 1 .bag)")
-    merger = JointStateMerger(robot.joint_names, where, tolerance)
+    faults = _Faults(where, tolerate_faults)
+    merger = JointStateMerger(robot.joint_names, where, tolerance, on_fault=faults.merger, ordered=False)
+    checks = _BagChecks(path, topic, robot, tolerate_faults)
+    ready: Log | None = None  # a checked chunk, held until the next one (a lone sample is refused)
+    samples = 0
     try:
         with AnyReader([path], default_typestore=TYPESTORE) as reader:
             connections = [c for c in reader.connections if c.topic == topic]
@@ -113,15 +127,121 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
                 for s in merger.add(msg, receive):
                     chunk.add(s)
                 if chunk.size == chunk_size:
-                    yield chunk.log(where)
-                    chunk = _Chunk(chunk_size, robot.n)
+                    samples += chunk.size
+                    log = checks.log(chunk, faults)
+                    if ready is not None:
+                        yield ready
+                    ready, chunk = log, _Chunk(chunk_size, robot.n)
             merger.finish()
-            if chunk.size:
-                yield chunk.log(where)
+            samples += chunk.size
+            if chunk.size or ready is None:
+                log = checks.log(chunk, faults)
+                if ready is not None:
+                    yield ready
+                ready = log
+            faults.check()
+            if samples < 2:
+                raise LogFormatError(f"{where}: the bag has only {samples} sample; the observer needs at least two "
+                                     "(it integrates over time)")
+            checks.finish()
+            if len(ready):
+                yield ready
+            faults.report(merger.messages, merger.truncated)
     except (AnyReaderError, KeyError, ValueError, AssertionError, struct.error) as exc:
         raise LogFormatError(f"cannot read bag {path}: {exc}") from exc
     except FileNotFoundError as exc:  # a folder without the bag's metadata.yaml, say
         raise LogFormatError(f"cannot read bag {path}: {exc} (a ROS 2 bag folder holds metadata.yaml)") from exc
+
+
+FAULT_KINDS = {"joint": "lacking a joint", "repeat": "giving a joint twice", "time": "with a stamp not after the last",
+               "value": "with bad values"}
+"""The faults of a bag's messages, by kind, as the warning of a tolerated bag counts them."""
+
+
+class _Faults:
+    """The faults of a bag: the first one raised (unless tolerated), all counted by kind."""
+
+    def __init__(self, where: str, tolerate: bool) -> None:
+        self.where, self.tolerate = where, tolerate
+        self.counts = dict.fromkeys(FAULT_KINDS, 0)
+        self.first: tuple[int, str] | None = None  # (message index, text) of the earliest fault
+
+    def add(self, kind: str, index: int, text: str, count: int = 1) -> None:
+        self.counts[kind] += count
+        if self.first is None or index < self.first[0]:
+            self.first = (index, text)
+
+    def merger(self, kind: str, index: int, text: str) -> None:
+        self.add(kind, index, text)
+
+    def check(self) -> None:
+        """Raise the earliest fault so far, unless tolerated (called as each chunk is checked,
+        so that the error names the first faulty message)."""
+        if self.first is not None and not self.tolerate:
+            raise LogFormatError(f"{self.where}: {self.first[1]}")
+
+    def report(self, messages: int, truncated: int) -> None:
+        """The one warning of a tolerated bag's skipped samples (and of a split recording's last
+        incomplete ones)."""
+        skipped = sum(self.counts.values())
+        if skipped:
+            kinds = ", ".join(f"{k} {FAULT_KINDS[name]}" for name, k in self.counts.items() if k)
+            first = self.first[1] if self.first is not None else ""
+            warnings.warn(f"{self.where}: skipped {skipped} of {messages} messages (tolerated faults: {kinds}); "
+                          f"the first: {first}", VfsensorWarning, stacklevel=3)
+        if truncated:
+            warnings.warn(f"{self.where}: the recording ends within a sample split across publishers: its last "
+                          f"{truncated} incomplete message(s) are left out", VfsensorWarning, stacklevel=3)
+
+
+class _MessageChecks(_Checks):
+    """A table's checks, on a bag's samples: they name the message (index, stamp) for a line."""
+
+    def at(self, chunk: Any, i: int) -> str:
+        return f"message {int(chunk.index[i])} (t = {int(chunk.t[i]) * 1e-9:.9f} s)"
+
+
+class _BagChecks:
+    """``vfsensor.io.log``'s checks of a table, run on each chunk of a bag's samples."""
+
+    def __init__(self, path: Path, topic: str, robot: RobotModel, tolerate: bool) -> None:
+        self.where = Path(f"{path} {topic}")  # (named in the checks' warnings)
+        self.robot, self.tolerate = robot, tolerate
+        self._checks: _MessageChecks | None = None
+
+    def log(self, chunk: _Chunk, faults: _Faults) -> Log:
+        """The chunk's samples as a log, checked; faulty samples noted in ``faults`` and left out."""
+        k = chunk.size
+        t, q, tau = seconds(chunk.t[:k]), chunk.q[:k], chunk.tau[:k]
+        dq = chunk.dq[:k] if chunk.has_dq else None
+        if self._checks is None:  # (velocities or none: known from the first sample)
+            names = self.robot.joint_names
+            layout = _Layout([f"q:{nm}" for nm in names], [f"tau:{nm}" for nm in names],
+                             [f"dq:{nm}" for nm in names] if dq is not None else None, [])
+            self._checks = _MessageChecks(self.where, "message", self.robot, layout, self.tolerate)
+        checks = self._checks
+        fault = np.zeros(k, dtype=bool)
+        checks.errors = []
+        rows: Any = chunk  # (what the checks' at() reads: index and t, as a table's line numbers)
+        checks.values(rows, t, q, dq, tau, fault)
+        values = int(fault.sum())
+        checks.time(rows, t, fault)
+        faults.counts["value"] += values
+        faults.counts["time"] += int(fault.sum()) - values
+        for row, text in checks.errors:
+            faults.add("value", int(chunk.index[row]), text, count=0)
+        faults.check()
+        if dq is not None and not checks.dq_checked:
+            checks.derivative(t, q, dq, fault)
+        checks.good += int((~fault).sum())
+        if fault.any():
+            keep = ~fault
+            t, q, tau, dq = t[keep], q[keep], tau[keep], None if dq is None else dq[keep]
+        return Log(t=t, q=q, tau=tau, dq=dq, extra={})
+
+    def finish(self) -> None:
+        if self._checks is not None:
+            self._checks.finish()
 
 
 class _JointStateDecoder:
@@ -178,30 +298,19 @@ class _Chunk:
     """Samples gathered into preallocated arrays (a few bytes of overhead per sample)."""
 
     def __init__(self, capacity: int, n: int) -> None:
-        self.t = np.empty(capacity, dtype=np.int64)
+        self.t = np.empty(capacity, dtype=np.int64)  # [ns]
+        self.index = np.empty(capacity, dtype=np.int64)  # the message that completed each sample
         self.q, self.dq, self.tau = np.empty((capacity, n)), np.empty((capacity, n)), np.empty((capacity, n))
         self.size, self.has_dq = 0, True
 
     def add(self, s: JointSample) -> None:
         k = self.size
-        self.t[k], self.q[k], self.tau[k] = s.stamp, s.q, s.tau
+        self.t[k], self.index[k], self.q[k], self.tau[k] = s.stamp, s.index, s.q, s.tau
         if s.dq is None:
             self.has_dq = False
         else:
             self.dq[k] = s.dq
         self.size += 1
-
-    def log(self, where: str) -> Log:
-        """The samples as a log, checked: time strictly increasing, values finite."""
-        k = self.size
-        log = Log(t=seconds(self.t[:k]), q=self.q[:k], tau=self.tau[:k], dq=self.dq[:k] if self.has_dq else None,
-                  extra={})
-        check_time(log.t, where, first_line=None)
-        for name, v in (("position", log.q), ("effort", log.tau), ("velocity", log.dq)):
-            bad = np.flatnonzero(~np.all(np.isfinite(v), axis=1)) if v is not None else np.zeros(0, int)
-            if bad.size:
-                raise LogFormatError(f"{where}: non-finite joint {name} at t = {log.t[bad[0]]:.9f} s")
-        return log
 
 
 def read_bag(path: str | Path, robot: RobotModel, **kwargs: Any) -> Log:

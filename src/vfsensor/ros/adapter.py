@@ -65,44 +65,60 @@ class JointSample:
     """One complete joint sample in the robot's joint order.
 
     Attributes:
-        stamp: time [ns]; q: (n,) [rad]; dq: (n,) [rad/s] or None; tau: (n,) [Nm].
+        stamp: time [ns]; q: (n,) [rad]; dq: (n,) [rad/s] or None; tau: (n,) [Nm];
+        index: the index (from 0, in arrival order) of the message that completed it.
     """
 
     stamp: int
     q: Array
     dq: Array | None
     tau: Array
+    index: int = -1
+
+
+Fault = Callable[[str, int, str], None]
+"""``on_fault(kind, message index, text)``: kind "joint" (a message lacking joints of the
+robot that no other message completes) or "repeat" (a joint given twice for one stamp)."""
 
 
 class JointStateMerger:
     """JointState messages -> complete samples of the robot's joints, matched by name.
 
     Joints may come in any order; joints the robot does not have (a gripper) are ignored.
-    Values are not checked for finiteness here (the sensor and ``iter_bag`` check them).
-    Messages that split the joints across publishers are merged when their stamps agree
-    (within ``tolerance`` [s]); a stamp that never gets all joints, or that is not later
-    than the last sample, is skipped and counted in ``skipped``.
+    Values are not checked here (``iter_bag`` checks them as a table's, the sensor checks a
+    live sample). Messages that split the joints across publishers are merged when their
+    stamps agree (within ``tolerance`` [s]). A message that lacks joints no other message
+    completes before a later sample does, or that repeats a joint for a stamp, is a fault:
+    passed to ``on_fault`` (which may raise), or without one counted in ``skipped``.
 
     Args:
         joint_names: the robot's joint names, in chain order.
         where: what to name in error messages (a file and topic).
         tolerance: largest stamp difference [s] of two parts of one sample.
         max_pending: incomplete stamps kept at once (memory stays bounded).
+        on_fault: called for each fault, as ``on_fault(kind, index, text)``.
+        ordered: skip (counting in ``skipped``) a sample not later than the last one, as a
+            live sensor must; False passes every sample on, for the reader to check and name.
     """
 
     def __init__(self, joint_names: Sequence[str], where: str = "/joint_states", tolerance: float = 0.0,
-                 max_pending: int = 64) -> None:
+                 max_pending: int = 64, on_fault: Fault | None = None, ordered: bool = True) -> None:
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
         self.where = where
         self.tolerance = int(round(tolerance * 1e9))
         self.max_pending = max_pending
+        self.on_fault = on_fault
+        self.ordered = ordered
         self.skipped = 0
         self.emitted = 0
+        self.merged = 0  # samples made of several messages: the publishers split the joints
+        self.messages = 0  # messages seen (the next one's index)
+        self.truncated = 0  # parts left incomplete at the end of a split recording
         self.use_dq: bool | None = None  # decided by the first complete sample
         self._index = {name: j for j, name in enumerate(self.joint_names)}
         self._plans: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
-        self._pending: dict[int, list[Any]] = {}
+        self._pending: dict[int, list[Any]] = {}  # stamp -> [q, dq, tau, have, dq_ok, first message index]
         self._seen = np.zeros(self.n, dtype=bool)
         self._names_seen: set[str] = set()
         self._last = -(2**63)
@@ -124,9 +140,16 @@ class JointStateMerger:
             self._names_seen.update(names)
         return plan
 
+    def _fault(self, kind: str, index: int, text: str) -> None:
+        self.skipped += 1
+        if self.on_fault is not None:
+            self.on_fault(kind, index, text)
+
     def add(self, msg: Any, receive_stamp: int = 0) -> list[JointSample]:
         """Take one JointState (header stamp, or ``receive_stamp`` [ns] when the stamp is
         zero); return the samples it completes (none, or one)."""
+        index = self.messages
+        self.messages += 1
         names = tuple(msg.name)
         src, dst, order = self._plan(names)
         if src.size == 0:
@@ -137,25 +160,32 @@ class JointStateMerger:
         m = len(names)
         position, velocity, effort = (np.asarray(v, dtype=float) for v in (msg.position, msg.velocity, msg.effort))
         if position.size != m:
-            raise LogFormatError(f"{self.where}: a JointState at t = {stamp * 1e-9:.9f} s has {position.size} "
+            raise LogFormatError(f"{self.where}: message {index} (t = {stamp * 1e-9:.9f} s) has {position.size} "
                                  f"positions for {m} joint names")
         if effort.size != m:
             raise LogFormatError(
-                f"{self.where}: the JointState at t = {stamp * 1e-9:.9f} s has no effort for its joints "
+                f"{self.where}: message {index} (t = {stamp * 1e-9:.9f} s) has no effort for its joints "
                 f"({effort.size} values for {m} names): vfsensor needs the torque the drives apply [Nm]; "
                 "record the drivers' effort field")
         has_dq = velocity.size == m
         self._seen[dst] = True
         if order is not None:  # the usual case: one message carries every joint
-            return self._emit(stamp, position[order], velocity[order] if has_dq else None, effort[order])
+            if self._pending:
+                self._expire(stamp - self.tolerance)
+            return self._emit(stamp, position[order], velocity[order] if has_dq else None, effort[order], index)
         key = self._group(stamp, dst)
         part = self._pending.get(key)
         if part is None:
-            part = [np.zeros(self.n), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n, dtype=bool), True]
+            part = [np.zeros(self.n), np.zeros(self.n), np.zeros(self.n), np.zeros(self.n, dtype=bool), True, index]
             self._pending[key] = part
             if len(self._pending) > self.max_pending:
                 self._overflow()
-        q, dq, tau, have, dq_ok = part
+        q, dq, tau, have, dq_ok, _ = part
+        if have[dst].any():
+            twice = [self.joint_names[j] for j in dst[have[dst]]]
+            self._fault("repeat", index, f"message {index} (t = {stamp * 1e-9:.9f} s) gives joint(s) "
+                                         f"{', '.join(twice)} again for the sample at t = {key * 1e-9:.9f} s")
+            return []
         q[dst], tau[dst] = position[src], effort[src]
         if has_dq:
             dq[dst] = velocity[src]
@@ -163,11 +193,10 @@ class JointStateMerger:
         have[dst] = True
         if not have.all():
             return []
-        stale = [k for k in self._pending if k <= key]
-        self.skipped += len(stale) - 1
-        for k in stale:
-            del self._pending[k]
-        return self._emit(key, q, dq if part[4] else None, tau)
+        del self._pending[key]
+        self._expire(key)
+        self.merged += 1
+        return self._emit(key, q, dq if part[4] else None, tau, index)
 
     def _group(self, stamp: int, dst: np.ndarray) -> int:
         """The pending stamp this part belongs to (its own stamp when none matches)."""
@@ -178,26 +207,38 @@ class JointStateMerger:
                 return key
         return stamp
 
+    def _lacking(self, key: int, part: list[Any], why: str) -> None:
+        missing = [nm for nm, h in zip(self.joint_names, part[3]) if not h]
+        self._fault("joint", part[5], f"message {part[5]} (t = {key * 1e-9:.9f} s) lacks joint(s) "
+                                      f"{', '.join(missing)} of the robot, {why}")
+
+    def _expire(self, before: int) -> None:
+        """Incomplete samples stamped before ``before`` [ns], now that a later one is
+        complete: no message completed them in time."""
+        for key in sorted(k for k in self._pending if k < before):
+            self._lacking(key, self._pending.pop(key), "and no message at that stamp gives them")
+
     def _overflow(self) -> None:
         """Too many incomplete stamps: a joint is missing, or the parts never line up."""
         if not self._seen.all() and self.emitted == 0:
             raise self.missing_error()
-        del self._pending[min(self._pending)]
-        self.skipped += 1
+        key = min(self._pending)
+        self._lacking(key, self._pending.pop(key), f"and {self.max_pending} later stamps came before they did")
 
-    def _emit(self, stamp: int, q: Array, dq: Array | None, tau: Array) -> list[JointSample]:
-        """A complete sample, unless it is not later than the last one."""
-        if stamp <= self._last:
+    def _emit(self, stamp: int, q: Array, dq: Array | None, tau: Array, index: int) -> list[JointSample]:
+        """A complete sample (unless ``ordered`` and it is not later than the last one)."""
+        if self.ordered and stamp <= self._last:
             self.skipped += 1
             return []
         if self.use_dq is None:
             self.use_dq = dq is not None
         elif self.use_dq and dq is None:
-            raise LogFormatError(f"{self.where}: joint velocities stop at t = {stamp * 1e-9:.9f} s; "
-                                 "a recording must give them for every sample or for none")
-        self._last = stamp
+            raise LogFormatError(f"{self.where}: joint velocities stop at message {index} (t = {stamp * 1e-9:.9f} "
+                                 "s); a recording must give them for every sample or for none")
+        self._last = max(self._last, stamp)
         self.emitted += 1
-        return [JointSample(stamp, q.copy(), dq.copy() if self.use_dq and dq is not None else None, tau.copy())]
+        return [JointSample(stamp, q.copy(), dq.copy() if self.use_dq and dq is not None else None, tau.copy(),
+                            index)]
 
     def missing_error(self) -> LogFormatError:
         """The error naming the robot's joints that no message gave."""
@@ -207,13 +248,21 @@ class JointStateMerger:
                               f"(joints present: {', '.join(present) or 'none'})")
 
     def finish(self) -> None:
-        """At the end of the input: raise when no sample could be formed."""
-        if self.emitted:
-            return
-        if not self._seen.all():
-            raise self.missing_error()
-        raise LogFormatError(f"{self.where}: the joints come in separate messages whose stamps never agree; "
-                             "no complete sample (allow a stamp tolerance)")
+        """At the end of the input: raise when no sample could be formed; incomplete parts
+        left are faults, except in a recording whose publishers split the joints (it may
+        stop between their messages: those are counted in ``truncated``)."""
+        if not self.emitted:
+            if not self._seen.all():
+                raise self.missing_error()
+            raise LogFormatError(f"{self.where}: the joints come in separate messages whose stamps never agree; "
+                                 "no complete sample (allow a stamp tolerance)")
+        for key in sorted(self._pending):
+            part = self._pending.pop(key)
+            if self.merged:
+                self.truncated += 1
+            else:
+                self._lacking(key, part, "and the recording ends")
+
 
 
 # ----------------------------------------------------------------------------------------
