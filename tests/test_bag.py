@@ -159,6 +159,13 @@ def test_split_publishers_merged_and_zero_stamps(tmp_path: Path, lwr4: RobotMode
     np.testing.assert_allclose(zero.t, 1 + log.t[:N] + 1e-6, atol=1e-12)
 
 
+def same_xml(a: str, b: str) -> bool:
+    """Whether two XML texts are the same document (formatting and comments aside)."""
+    import xml.etree.ElementTree as ET
+
+    return ET.canonicalize(a, strip_text=True) == ET.canonicalize(b, strip_text=True)
+
+
 def read_back(path: Path) -> dict[str, list[tuple[str, int, object]]]:
     """Every message of a bag by topic: (msgtype, log time [ns], message)."""
     out: dict[str, list[tuple[str, int, object]]] = {}
@@ -186,7 +193,8 @@ def test_result_bag_reads_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -
         "/vfsensor/contact_1/wrench": "geometry_msgs/msg/WrenchStamped",
         "/vfsensor/contact_1/point": "geometry_msgs/msg/PointStamped",
         "/vfsensor/contact_1/force_std": "geometry_msgs/msg/Vector3Stamped",
-        "/vfsensor/contacts": "visualization_msgs/msg/MarkerArray", "/tf": "tf2_msgs/msg/TFMessage"}
+        "/vfsensor/contacts": "visualization_msgs/msg/MarkerArray", "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage", "/vfsensor/robot": "foxglove_msgs/msg/SceneUpdate"}
     stamps = {e.t: e for e in estimates}
     by_ns = {stamp_ns(e.t): e for e in estimates}
     assert len(stamps) == len(log.t)
@@ -231,9 +239,15 @@ def test_result_bag_reads_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -
             np.testing.assert_allclose([tip.x, tip.y, tip.z], c.point, atol=1e-12)
             np.testing.assert_allclose(np.subtract([tip.x, tip.y, tip.z], [tail.x, tail.y, tail.z]),
                                        0.01 * c.force, atol=1e-12)
-    # The URDF once, at the start, latched for late subscribers.
+    # The URDF once, at the start, latched for late subscribers (the LWR's has no mesh to rewrite);
+    # /tf_static once too: the flange, fixed to link 7.
     (_, ns0, description), = topics["/robot_description"]
-    assert ns0 == stamp_ns(log.t[0]) and description.data == lwr4.urdf_path.read_text()  # type: ignore
+    assert ns0 == stamp_ns(log.t[0])
+    assert same_xml(description.data, lwr4.urdf_path.read_text())  # type: ignore[attr-defined]
+    (_, ns0, static), = topics["/tf_static"]
+    assert ns0 == stamp_ns(log.t[0])
+    assert [(ts.header.frame_id, ts.child_frame_id) for ts in static.transforms] == [  # type: ignore[attr-defined]
+        ("lwr_link_7", "lwr_flange")]
     # /tf at about 50 Hz; composing the joints' transforms gives Pinocchio's link frames.
     tf = topics["/tf"]
     assert abs(len(tf) - 50 * (log.t[-1] - log.t[0])) < 5
@@ -362,7 +376,7 @@ def test_residual_only_result(tmp_path: Path, lwr4: RobotModel) -> None:
         for i in range(30):
             writer.write(SimpleNamespace(t=1.0 + i * 1e-3, residual=r[i]))
     topics = read_back(tmp_path / "r")
-    assert set(topics) == {"/robot_description", "/vfsensor/residual"}
+    assert set(topics) == {"/robot_description", "/tf_static", "/vfsensor/robot", "/vfsensor/residual"}
     np.testing.assert_array_equal([m.effort for _, _, m in topics["/vfsensor/residual"]], r)  # type: ignore
 
 
@@ -385,7 +399,7 @@ def test_result_mcap_decodes_with_foxglove_mcap_library(tmp_path: Path, lwr4: Ro
         decoded = {}
         for _, channel, message, msg in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append((message.log_time, msg))
-    assert decoded["/robot_description"][0][1].data == lwr4.urdf_path.read_text()
+    assert same_xml(decoded["/robot_description"][0][1].data, lwr4.urdf_path.read_text())
     assert [ns for ns, _ in decoded["/vfsensor/residual"]] == [stamp_ns(t) for t in log.t[1000:1100]]
     tf = decoded["/tf"][0][1].transforms
     assert [(ts.header.frame_id, ts.child_frame_id) for ts in tf] == list(zip(lwr4.link_names[:-1],

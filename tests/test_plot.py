@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -86,8 +87,11 @@ def test_bag_result_read_and_plotted(tmp_path: Path, lwr4: RobotModel) -> None:
     # The 3D view, from the bag alone: link frames where Pinocchio puts them, arrows at the contacts.
     i = int(np.searchsorted(rec.t, 1.2))
     est = estimates[i]
-    urdf, frames, arrows, detected = read_scene(tmp_path / "out", est.t)
-    assert urdf == lwr4.urdf_path.read_text() and detected == str(est.detection.link)
+    scene = read_scene(tmp_path / "out", est.t)  # (the run starts at t = 0: time from the start is t)
+    frames, arrows = scene.frames, scene.arrows
+    assert "package://" not in scene.urdf and scene.detected == str(est.detection.link)
+    # the LWR drawn from /vfsensor/robot: its cylinders and spheres, each around its link's origin
+    assert len(scene.shapes) == sum(len(link.findall("visual")) for link in ET.parse(lwr4.urdf_path).iter("link"))
     with AnyReader([tmp_path / "out"]) as reader:  # /tf comes at 50 Hz: the last one before t
         tf = [ns for c, ns, _ in reader.messages() if c.topic == "/tf" and ns <= round(est.t * 1e9)]
     tf_tick = int(np.searchsorted(np.round(np.array(rec.t) * 1e9), tf[-1]))
@@ -99,7 +103,7 @@ def test_bag_result_read_and_plotted(tmp_path: Path, lwr4: RobotModel) -> None:
     np.testing.assert_allclose(tip, estimates[tf_tick].contacts[0].point, atol=1e-12)
     assert main(["plot", str(tmp_path / "out"), "--scene", "0.5,1.2", "--out", str(tmp_path / "scene.png")]) == 0
     assert (tmp_path / "scene.png").stat().st_size > 10_000
-    with pytest.raises(LogFormatError, match=r"after the bag's last message at 1\.500 s"):
+    with pytest.raises(LogFormatError, match=r"after the bag's last message at 1\.500 s from its start"):
         read_scene(tmp_path / "out", 99.0)
 
     # A bag of a sensor that locates nothing: the view says the contact was detected, not that there is none.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -149,9 +150,12 @@ def test_contact_spread_drawn_as_a_sphere(lwr4: RobotModel) -> None:
 
 @pytest.mark.parametrize("name", ["ur5", "xarm7", "panda"])
 def test_tf_joins_every_link_to_the_frame_the_contacts_are_stamped_in(name: str) -> None:
-    """UR5's and xArm7's URDFs fix their base link to a 'world' link: /tf carries that fixed
-    transform too, so that every link composes, from the wrenches' and points' frame, to
-    where Pinocchio puts it; a full-wrench contact's moment is the wrench's torque."""
+    """UR5's and xArm7's URDFs fix their base link to a 'world' link, the Panda's hand and
+    fingers hang on fixed and locked joints: /tf_static carries those, /tf the moving joints,
+    so that every URDF link composes, from the wrenches' and points' frame, to where Pinocchio
+    puts it; a full-wrench contact's moment is the wrench's torque."""
+    import pinocchio as pin
+
     from vfsensor.ros.adapter import OutputMessages
     from vfsensor.sensor import VirtualForceSensor
 
@@ -166,7 +170,9 @@ def test_tf_joins_every_link_to_the_frame_the_contacts_are_stamped_in(name: str)
     out = {topic: msg for topic, _, msg in OutputMessages(robot, make).tick(est)}
     base = out["/vfsensor/contact_1/wrench"].header.frame_id
     frames = {base: np.eye(4)}
-    pending = list(out["/tf"].transforms)
+    pending = list(out["/tf_static"].transforms) + list(out["/tf"].transforms)
+    moving = {ts.child_frame_id for ts in out["/tf"].transforms}
+    assert moving.isdisjoint(ts.child_frame_id for ts in out["/tf_static"].transforms)
     while pending:  # compose parents before children, whatever their order
         ts = next(t for t in pending if t.header.frame_id in frames)
         pending.remove(ts)
@@ -174,10 +180,14 @@ def test_tf_joins_every_link_to_the_frame_the_contacts_are_stamped_in(name: str)
         r, p = ts.transform.rotation, ts.transform.translation
         T[:3, :3], T[:3, 3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix(), [p.x, p.y, p.z]
         frames[ts.child_frame_id] = frames[ts.header.frame_id] @ T
-    R, p = robot.link_placements(q)
-    for i in range(1, robot.n + 1):
-        np.testing.assert_allclose(frames[robot.link_names[i]][:3, :3], R[i], atol=1e-12)
-        np.testing.assert_allclose(frames[robot.link_names[i]][:3, 3], p[i], atol=1e-12)
+    data = robot.pin.createData()
+    pin.framesForwardKinematics(robot.pin, data, q)
+    placement = {f.name: data.oMf[i].homogeneous for i, f in enumerate(robot.pin.frames)
+                 if f.type == pin.FrameType.BODY}
+    links = [str(link.get("name")) for link in ET.parse(robot.urdf_path).getroot().iter("link")]
+    assert set(links) <= set(frames) and set(links) <= set(placement)
+    for link in links:  # every link, on the chain or fixed to it
+        np.testing.assert_allclose(frames[link], np.linalg.inv(placement[base]) @ placement[link], atol=1e-12)
     torque = out["/vfsensor/contact_1/wrench"].wrench.torque
     assert est.contacts[0].moment is not None and np.linalg.norm(est.contacts[0].moment) > 0
     np.testing.assert_allclose([torque.x, torque.y, torque.z], est.contacts[0].moment)

@@ -177,6 +177,8 @@ def plot_result(result: Result, title: str | None = None) -> Any:
 
     r = result
     n = r.residual.shape[1]
+    t0 = float(r.t[0])
+    x = r.t - t0  # time from the log's start: a bag's epoch stamps would put +1.7e9 on the axis
     step = max(1, r.t.size // MAX_POINTS)
     s = slice(None, None, step)
     has_forces = any(np.isfinite(f).any() for f in r.forces)
@@ -188,13 +190,17 @@ def plot_result(result: Result, title: str | None = None) -> Any:
     events = [(a, b, r.kind[a]) for a, b in _intervals(r.contact)]
     for ax in axes:
         for a, b, kind in events:
-            ax.axvspan(r.t[a], r.t[min(b, r.t.size - 1)], color=KIND_COLORS.get(kind, "0.6"), alpha=0.10, lw=0)
+            ax.axvspan(x[a], x[min(b, r.t.size - 1)], color=KIND_COLORS.get(kind, "0.6"), alpha=0.12, lw=0)
         ax.grid(True, alpha=0.3)
     colors = plt.get_cmap("tab10")
     for j in range(n):
-        ax_r.plot(r.t[s], r.residual[s, j], lw=1.1, color=colors(j % 10), label=f"$r_{{{j + 1}}}$")
+        ax_r.plot(x[s], r.residual[s, j], lw=1.1, color=colors(j % 10), label=f"$r_{{{j + 1}}}$")
     ax_r.set_ylabel("residual [Nm]")
-    ax_r.legend(loc="upper left", ncol=min(n, 7), fontsize=8, frameon=False)
+    handles, labels = ax_r.get_legend_handles_labels()
+    for kind in dict.fromkeys(kind for _, _, kind in events):  # what the shading means
+        handles.append(Patch(color=KIND_COLORS.get(kind, "0.6"), alpha=0.12))
+        labels.append(f"{kind} contact detected" if kind in KIND_COLORS else "contact detected")
+    ax_r.legend(handles, labels, loc="upper left", ncol=min(len(labels), 5), fontsize=8, frameon=False)
     ax_r.set_title(title or ("residual, contact forces and detection" if r.detected else "residual"))
     if has_forces:
         ax_f = axes[1]
@@ -203,12 +209,12 @@ def plot_result(result: Result, title: str | None = None) -> Any:
             if not np.isfinite(f).any():
                 continue  # a contact slot never filled: no lines, no legend entries
             for a, axis in enumerate("xyz"):
-                ax_f.plot(r.t[s], f[s, a], lw=1.3, ls=styles[k % 4], color=AXIS_COLORS[a],
+                ax_f.plot(x[s], f[s, a], lw=1.3, ls=styles[k % 4], color=AXIS_COLORS[a],
                           label=f"$F_{{{k + 1},{axis}}}$")
                 if std is not None:
-                    ax_f.fill_between(r.t[s], f[s, a] - std[s, a], f[s, a] + std[s, a], color=AXIS_COLORS[a],
+                    ax_f.fill_between(x[s], f[s, a] - std[s, a], f[s, a] + std[s, a], color=AXIS_COLORS[a],
                                       alpha=0.25, lw=0)
-        ax_f.set_ylabel("contact force [N]")
+        ax_f.set_ylabel("contact force [N]\n(base frame)")
         handles, labels = ax_f.get_legend_handles_labels()
         if any(std is not None for std in r.force_std):
             handles.append(Patch(color="0.5", alpha=0.3))
@@ -218,13 +224,13 @@ def plot_result(result: Result, title: str | None = None) -> Any:
         ax_d = axes[-1]
         for kind, color in KIND_COLORS.items():
             mask = r.contact & (r.kind == kind)
-            ax_d.scatter(r.t[mask][::step], r.link[mask][::step], s=6, color=color, label=kind, marker="s", lw=0)
+            ax_d.scatter(x[mask][::step], r.link[mask][::step], s=6, color=color, label=kind, marker="s", lw=0)
         ax_d.set_ylim(0.3, n + 0.7)
         ax_d.set_yticks(range(1, n + 1))
         ax_d.set_ylabel("isolated link")
         ax_d.legend(loc="upper left", ncol=2, fontsize=8, frameon=False, markerscale=2.5)
-    axes[-1].set_xlabel("t [s]")
-    axes[-1].set_xlim(r.t[0], r.t[-1])
+    axes[-1].set_xlabel("time from the log's start [s]" + (f" (t0 = {t0:.9g} s)" if t0 else ""))
+    axes[-1].set_xlim(0.0, x[-1])
     return fig
 
 
@@ -237,6 +243,10 @@ def save_plot(result_path: str | Path, out: str | Path | None = None, title: str
         if result_path.is_dir() else result_path.with_suffix(".png")
     if scene is not None and not result_path.exists():
         raise LogFormatError(f"result not found: {result_path}")
+    if scene is not None and result_path.suffix.lower() in (".csv", ".parquet"):
+        raise LogFormatError(f"--scene draws a result bag's 3D view (its robot and /tf), and {result_path} is a "
+                             f"{result_path.suffix[1:].upper()} table: write a bag with 'vfsensor estimate LOG --out "
+                             "RESULT_DIR', or plot the table without --scene")
     from matplotlib.backend_bases import FigureCanvasBase
 
     kinds = FigureCanvasBase.get_supported_filetypes()
@@ -253,49 +263,78 @@ def save_plot(result_path: str | Path, out: str | Path | None = None, title: str
     return out
 
 
-def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[tuple[Array, Array, tuple]],
-                                                     str | None]:
-    """What a viewer shows of a result bag at time ``t`` [s], from the bag alone: the URDF of
-    ``/robot_description``, the link frames (4x4, base frame) composed from the last ``/tf``
-    at or before t and the URDF's fixed joints, the arrows (tail, tip, rgb) of the last
-    ``/vfsensor/contacts`` marker array, and the last ``/vfsensor/detection``'s touched link
-    ("" for a contact not isolated; None without a detected contact or that topic)."""
+@dataclass
+class Scene:
+    """What a viewer shows of a result bag at one moment, from the bag alone.
+
+    Attributes:
+        t: the time [s] from the bag's start (its first message: the log's first sample);
+        urdf: the URDF of ``/robot_description``;
+        frames: every link's frame (4x4) in the base frame, composed from ``/tf_static`` and
+            the last ``/tf`` at or before t (older bags without ``/tf_static``: the URDF's fixed joints);
+        shapes: the robot's surfaces in the base frame, as (vertices (V, 3) [m], faces (F, 3), rgb):
+            ``/vfsensor/robot``'s meshes and primitives placed in their links' frames (older bags
+            without it: the URDF's cylinders and spheres);
+        arrows: (tail, tip, rgb) of the last ``/vfsensor/contacts``;
+        detected: the last ``/vfsensor/detection``'s touched link ("" for a contact not isolated;
+            None without a detected contact or that topic).
+    """
+
+    t: float
+    urdf: str
+    frames: dict[str, Array]
+    shapes: list[tuple[Array, NDArray[np.int64], tuple[float, float, float]]]
+    arrows: list[tuple[Array, Array, tuple[float, float, float]]]
+    detected: str | None
+
+
+def read_scene(path: str | Path, t: float) -> Scene:
+    """The scene of a result bag at ``t`` [s] from its start (see ``Scene``)."""
     import xml.etree.ElementTree as ET
 
-    from rosbags.highlevel import AnyReader
-    from scipy.spatial.transform import Rotation
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
-    from vfsensor.ros.adapter import CONTACTS, DETECTION, ROBOT_DESCRIPTION, TF
+    from vfsensor.io.bag import TYPESTORE
+    from vfsensor.ros.adapter import CONTACTS, DETECTION, ROBOT_DESCRIPTION, SCENE, TF, TF_STATIC
 
-    stop = int(round(t * 1e9)) + 1
+    path = Path(path)
+    if not np.isfinite(t) or t < 0:
+        raise LogFormatError(f"--scene times are seconds from the start of the result, >= 0; got {t}")
     last: dict[str, Any] = {}
-    with AnyReader([Path(path)]) as reader:
-        if stop > reader.end_time + 1_000_000:  # (a millisecond past its last message)
-            raise LogFormatError(f"{path}: t = {t} s is after the bag's last message at {reader.end_time * 1e-9:.3f} s")
-        wanted = [c for c in reader.connections if c.topic in (ROBOT_DESCRIPTION, TF, CONTACTS, DETECTION)]
-        for c, _, raw in reader.messages(connections=wanted, stop=stop):
-            last[c.topic] = reader.deserialize(raw, c.msgtype)
+    static: list[Any] = []
+    try:
+        with AnyReader([path], default_typestore=TYPESTORE) as reader:
+            start, end = reader.start_time, reader.end_time
+            stop = start + int(round(t * 1e9)) + 1
+            if stop > end + 1_000_000:  # (a millisecond past its last message)
+                raise LogFormatError(f"{path}: t = {t} s is after the bag's last message at "
+                                     f"{(end - start) * 1e-9:.3f} s from its start")
+            topics = (ROBOT_DESCRIPTION, TF, TF_STATIC, SCENE, CONTACTS, DETECTION)
+            wanted = [c for c in reader.connections if c.topic in topics]
+            for c, _, raw in reader.messages(connections=wanted, stop=stop):
+                msg = reader.deserialize(raw, c.msgtype)
+                if c.topic == TF_STATIC:
+                    static.append(msg)
+                else:
+                    last[c.topic] = msg
+    except AnyReaderError as exc:
+        raise LogFormatError(f"cannot read bag {path}: {exc}") from exc
     if ROBOT_DESCRIPTION not in last or TF not in last:
-        raise LogFormatError(f"{path}: no {ROBOT_DESCRIPTION} and {TF} up to t = {t} s: not a result bag")
+        raise LogFormatError(f"{path}: no {ROBOT_DESCRIPTION} and {TF} up to t = {t} s from its start: "
+                             "not a result bag")
     urdf = last[ROBOT_DESCRIPTION].data
+    root = ET.fromstring(urdf)
     edges: dict[str, tuple[str, Array]] = {}
-    for joint in ET.fromstring(urdf).findall("joint"):  # fixed joints: the URDF's own transforms
-        if joint.get("type") == "fixed":
-            o = joint.find("origin")
-            T = np.eye(4)
-            if o is not None:
-                T[:3, 3] = [float(v) for v in (o.get("xyz") or "0 0 0").split()]
-                rpy = [float(v) for v in (o.get("rpy") or "0 0 0").split()]
-                T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    if not static:  # an older result bag: the URDF's fixed joints, as a viewer would take them
+        from vfsensor.ros.adapter import _origin
+
+        for joint in root.findall("joint"):
             child, parent = joint.find("child"), joint.find("parent")
-            if child is not None and parent is not None:
-                edges[str(child.get("link"))] = (str(parent.get("link")), T)
-    for ts in last[TF].transforms:
-        T = np.eye(4)
-        r, p = ts.transform.rotation, ts.transform.translation
-        T[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
-        T[:3, 3] = [p.x, p.y, p.z]
-        edges[ts.child_frame_id] = (ts.header.frame_id, T)
+            if joint.get("type") == "fixed" and child is not None and parent is not None:
+                edges[str(child.get("link"))] = (str(parent.get("link")), _origin(joint.find("origin")))
+    for message in [*static, last[TF]]:
+        for ts in message.transforms:
+            edges[ts.child_frame_id] = (ts.header.frame_id, _transform(ts.transform.translation, ts.transform.rotation))
     frames: dict[str, Array] = {}
 
     def frame(name: str, depth: int = 0) -> Array:
@@ -304,15 +343,90 @@ def read_scene(path: str | Path, t: float) -> tuple[str, dict[str, Array], list[
             frames[name] = np.eye(4) if parent is None or depth > 100 else frame(parent[0], depth + 1) @ parent[1]
         return frames[name]
 
-    for link in ET.fromstring(urdf).iter("link"):
+    for link in root.iter("link"):
         frame(str(link.get("name")))
+    shapes = _scene_shapes(last[SCENE], frame) if SCENE in last else _urdf_shapes(urdf, frames)
     arrows = []
     for m in getattr(last.get(CONTACTS), "markers", []):
         if m.action == 0 and m.type == 0 and len(m.points) == 2:
             arrows.append((np.array([m.points[0].x, m.points[0].y, m.points[0].z]),
                            np.array([m.points[1].x, m.points[1].y, m.points[1].z]), (m.color.r, m.color.g, m.color.b)))
     contact, touched, _ = _detection(last[DETECTION]) if DETECTION in last else (False, "", "none")
-    return urdf, frames, arrows, touched if contact else None
+    return Scene(t, urdf, frames, shapes, arrows, touched if contact else None)
+
+
+def _transform(p: Any, r: Any) -> Array:
+    """A 4x4 transform from a translation and an (x, y, z, w) quaternion message."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
+    T[:3, 3] = [p.x, p.y, p.z]
+    return T
+
+
+def _primitive(kind: str, size: Any) -> tuple[Array, NDArray[np.int64]]:
+    """A box, cylinder or sphere of ``size`` (3,) [m] (its extents along x, y, z) as triangles."""
+    if kind == "cube":
+        corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * size
+        faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6],
+                          [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+        return corners, faces
+    k = 20
+    a = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    if kind == "cylinder":
+        ring = np.stack([np.cos(a), np.sin(a)], axis=1) * 0.5 * np.asarray(size[:2])
+        v = np.vstack([np.c_[ring, np.full(k, -0.5 * size[2])], np.c_[ring, np.full(k, 0.5 * size[2])],
+                       [[0, 0, -0.5 * size[2]], [0, 0, 0.5 * size[2]]]])
+        i, j = np.arange(k), (np.arange(k) + 1) % k
+        f = np.vstack([np.c_[i, j, k + j], np.c_[i, k + j, k + i], np.c_[np.full(k, 2 * k), j, i],
+                       np.c_[np.full(k, 2 * k + 1), k + i, k + j]])
+        return v, f
+    b = np.linspace(0, np.pi, k // 2 + 1)
+    A, B = np.meshgrid(a, b)
+    v = 0.5 * np.stack([np.cos(A) * np.sin(B), np.sin(A) * np.sin(B), np.cos(B)], axis=-1).reshape(-1, 3) * size
+    rows, cols = len(b), k
+    tri = [[r * cols + c, r * cols + (c + 1) % cols, (r + 1) * cols + c] for r in range(rows - 1) for c in range(cols)]
+    tri += [[r * cols + (c + 1) % cols, (r + 1) * cols + (c + 1) % cols, (r + 1) * cols + c]
+            for r in range(rows - 1) for c in range(cols)]
+    return v, np.array(tri)
+
+
+def _scene_shapes(update: Any, frame: Any) -> list[tuple[Array, NDArray[np.int64], tuple[float, float, float]]]:
+    """``/vfsensor/robot``'s entities placed in their frames: meshes decoded from their glTF."""
+    from vfsensor.ros.adapter import read_glb
+
+    out = []
+    for entity in update.entities:
+        F = frame(entity.frame_id)
+        for model in entity.models:
+            v, f, rgba = read_glb(bytes(model.data))
+            T = F @ _transform(model.pose.position, model.pose.orientation)
+            scale = np.array([model.scale.x, model.scale.y, model.scale.z])
+            color = (model.color.r, model.color.g, model.color.b) if model.override_color else \
+                (float(rgba[0]), float(rgba[1]), float(rgba[2]))
+            out.append(((v * scale) @ T[:3, :3].T + T[:3, 3], f, color))
+        for kind in ("cube", "cylinder", "sphere"):
+            for p in getattr(entity, f"{kind}s"):
+                v, f = _primitive(kind, np.array([p.size.x, p.size.y, p.size.z]))
+                T = F @ _transform(p.pose.position, p.pose.orientation)
+                out.append((v @ T[:3, :3].T + T[:3, 3], f, (p.color.r, p.color.g, p.color.b)))
+    return out
+
+
+def _urdf_shapes(urdf: str, frames: dict[str, Array]) -> list[tuple[Array, NDArray[np.int64],
+                                                                     tuple[float, float, float]]]:
+    """The URDF's primitive visuals placed in their links' frames (meshes are not drawn)."""
+    from vfsensor.ros.adapter import visuals
+
+    out = []
+    for v in visuals(urdf):
+        if v.kind == "mesh" or v.link not in frames:
+            continue
+        verts, faces = _primitive("cube" if v.kind == "box" else v.kind, v.size)
+        T = frames[v.link] @ v.origin
+        out.append((verts @ T[:3, :3].T + T[:3, 3], faces, (v.rgba[0], v.rgba[1], v.rgba[2])))
+    return out
 
 
 def _detection(msg: Any) -> tuple[bool, str, str]:
@@ -331,66 +445,42 @@ def _scene_title(arrows: list[Any], detected: str | None) -> str:
 
 
 def plot_scene(path: str | Path, times: list[float], force_scale: float = 0.01) -> Any:
-    """The robot and its force arrows at ``times`` [s], drawn from a result bag alone (its
-    URDF's visual cylinders and spheres placed by its /tf; ``force_scale`` [m/N], the
-    writer's, labels the arrows in newtons): what Foxglove's 3D panel shows of the file."""
-    import xml.etree.ElementTree as ET
-
+    """The robot and its force arrows at ``times`` [s] from the result's start, drawn from a
+    result bag alone (``read_scene``: the meshes and primitives of /vfsensor/robot placed by
+    /tf_static and /tf; ``force_scale`` [m/N], the writer's, labels the arrows in newtons):
+    what Foxglove's 3D panel shows of the file."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from scipy.spatial.transform import Rotation
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     fig = plt.figure(figsize=(4.4 * len(times), 4.8), constrained_layout=True)
-    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, 1, 2))
     scenes = [read_scene(path, t) for t in times]
-    points = np.array([F[:3, 3] for _, frames, _, _ in scenes for F in frames.values()]
-                      + [a[0] for _, _, arrows, _ in scenes for a in arrows])
-    centre, half = (points.max(0) + points.min(0)) / 2, np.max(np.ptp(points, 0)) / 2 + 0.15
-    bottom = min(points[:, 2].min() - 0.05, centre[2] - half)
-    for i, (t, (urdf, frames, arrows, detected)) in enumerate(zip(times, scenes)):
+    points = np.array([F[:3, 3] for s in scenes for F in s.frames.values()] + [a[0] for s in scenes for a in s.arrows])
+    for s in scenes:
+        for v, _, _ in s.shapes:
+            points = np.vstack([points, v.min(axis=0), v.max(axis=0)])
+    centre, half = (points.max(0) + points.min(0)) / 2, np.max(np.ptp(points, 0)) / 2 + 0.05
+    light = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    for i, s in enumerate(scenes):
         ax = fig.add_subplot(1, len(times), i + 1, projection="3d")
-        root = ET.fromstring(urdf)
-        colors = {m.get("name"): m.find("color") for m in root.iter("material") if m.find("color") is not None}
-        for link in root.iter("link"):
-            for visual in link.iter("visual"):
-                T = frames[str(link.get("name"))].copy()
-                o = visual.find("origin")
-                if o is not None:
-                    L = np.eye(4)
-                    L[:3, 3] = [float(x) for x in (o.get("xyz") or "0 0 0").split()]
-                    L[:3, :3] = Rotation.from_euler("xyz", [float(x) for x in (o.get("rpy") or "0 0 0").split()]
-                                                    ).as_matrix()
-                    T = T @ L
-                material = visual.find("material")
-                rgba = colors.get(material.get("name")) if material is not None else None
-                color = [float(c) for c in rgba.get("rgba", "0.7 0.7 0.7 1").split()][:3] if rgba is not None \
-                    else (0.7, 0.7, 0.7)
-                geometry = visual.find("geometry")
-                shape = geometry[0] if geometry is not None and len(geometry) else None
-                if shape is None:
-                    continue
-                if shape.tag == "cylinder":
-                    rad, length = float(shape.get("radius", 0)), float(shape.get("length", 0))
-                    local = np.stack([rad * np.cos(u), rad * np.sin(u), (v - 0.5) * length])
-                elif shape.tag == "sphere":
-                    rad = float(shape.get("radius", 0))
-                    a, b = np.meshgrid(np.linspace(0, 2 * np.pi, 18), np.linspace(0, np.pi, 10))
-                    local = rad * np.stack([np.cos(a) * np.sin(b), np.sin(a) * np.sin(b), np.cos(b)])
-                else:
-                    continue  # boxes and meshes: not drawn here
-                world = np.einsum("ij,jkl->ikl", T[:3, :3], local) + T[:3, 3, None, None]
-                ax.plot_surface(*world, color=color, shade=True, linewidth=0, alpha=0.85)
+        for v, f, rgb in s.shapes:
+            tri = v[f]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+            shade = 0.45 + 0.55 * np.abs(n @ light)  # two-sided: mesh windings vary
+            ax.add_collection3d(Poly3DCollection(tri, facecolors=np.asarray(rgb)[None, :] * shade[:, None],
+                                                 linewidths=0, zorder=1))
         ax.computed_zorder = False  # arrows over the arm, as a viewer's overlay draws them
-        for tail, tip, rgb in arrows:
+        for tail, tip, rgb in s.arrows:
             d = tip - tail
             ax.quiver(*tail, *d, color=rgb, linewidth=3, arrow_length_ratio=0.25, zorder=10)
             ax.scatter(*tip, color=rgb, s=25, zorder=11)
             ax.text(*tail, f" {np.linalg.norm(d) / force_scale:.1f} N", color=rgb, zorder=12, fontsize=9)
         ax.set_box_aspect((1, 1, 1), zoom=0.88)
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
-               zlim=(bottom, bottom + 2 * half), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+               zlim=(centre[2] - half, centre[2] + half), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         ax.view_init(elev=20, azim=-60)
-        ax.set_title(f"t = {t:.2f} s: " + _scene_title(arrows, detected))
+        ax.set_title(f"t = {s.t:.2f} s: " + _scene_title(s.arrows, s.detected))
     return fig

@@ -7,13 +7,14 @@ the robot by name (``iter_bag``). Out: JointState bags made from arrays
 (``BagWriter``) that Foxglove opens as a 3D view of the run. The topics and their messages
 are those of ``vfsensor.ros.adapter``.
 
-Viewing a result bag in Foxglove: open its ``.mcap`` and, in a 3D panel, turn on the topics
-``/robot_description`` (the URDF layer reads it from that topic; the URDF's fixed joints come
-from it, the moving ones from ``/tf``) and ``/vfsensor/contacts``; the display frame is the
-base link. The robot is drawn from the URDF's primitive shapes; meshes given by
-``package://`` URIs do not resolve outside a ROS workspace and are not drawn (Foxglove's
-desktop app can map package paths to folders). ``vfsensor plot BAG --scene T,...`` draws
-the same view from the bag alone.
+Viewing a result bag in Foxglove: open its ``.mcap``; in a 3D panel with the base link as
+the display frame, turn on ``/vfsensor/robot`` (the robot's meshes, embedded in the file as
+binary glTF, and its primitive shapes, one entity per link placed by ``/tf_static`` and
+``/tf``: it shows on any machine, in the web app too) and ``/vfsensor/contacts`` (the force
+arrows). ``/robot_description`` is the URDF, its meshes as ``file://`` URIs of the files on
+the machine that wrote the bag (for URDF tools there, RViz say; a browser cannot read local
+files, and a URDF layer shown as well draws a second robot). ``vfsensor plot BAG --scene
+T,...`` draws the same view from the bag alone, T in seconds from its start.
 """
 
 from __future__ import annotations
@@ -34,13 +35,14 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from vfsensor.errors import InputError, LogFormatError, OutputError, VfsensorWarning
 from vfsensor.io.log import Log, _Checks, _Layout, check_time
 from vfsensor.model import RobotModel
 from vfsensor.ros.adapter import (
+    FOXGLOVE_MSGS,
     JOINT_STATE_TYPES,
     LATCHED,
     JointSample,
@@ -54,6 +56,8 @@ from vfsensor.ros.adapter import (
 Array = NDArray[np.float64]
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
 """Message definitions written into bags, and used for old bags that carry none."""
+for _name, _text in FOXGLOVE_MSGS.items():  # (not a ROS distribution's own: Foxglove's scene messages)
+    TYPESTORE.register(get_types_from_msg(_text, f"foxglove_msgs/msg/{_name}"))
 STORAGES = ("mcap", "sqlite3", "ros1")
 _DTYPES = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "octet": np.uint8, "float32": np.float32,
            "float64": np.float64, "int8": np.int8, "uint8": np.uint8, "int16": np.int16, "uint16": np.uint16,
@@ -409,8 +413,9 @@ class BagWriter:
     """The sensor's results as a ROS 2 bag folder with MCAP storage, one ``write`` per tick.
 
     The topics are ``vfsensor.ros.adapter``'s: residual, detection, per contact its wrench,
-    point and force std, an arrow marker per contact, and ``/robot_description`` with ``/tf``
-    so that Foxglove's 3D panel shows the robot moving with its force arrows. The bag is
+    point and force std, an arrow marker per contact, ``/robot_description``, ``/tf_static``,
+    ``/tf`` and the robot's meshes (``/vfsensor/robot``), so that Foxglove's 3D panel shows
+    the robot moving with its force arrows from the file alone. The bag is
     written into a temporary folder and renamed at the end: an exception leaves no partial
     output, and a previous bag at ``path`` intact until the new one is complete.
 

@@ -15,12 +15,20 @@ Topics out, stamped with the input's time, coordinates in the base link's frame,
 - ``/vfsensor/contacts`` (visualization_msgs/msg/MarkerArray): DELETEALL, then an arrow per contact
   ending at its point, along the force, ``force_scale`` [m/N] long per newton (and, when the
   contact has a ``spread`` [m], a translucent sphere of that radius at the point);
-- ``/robot_description`` (std_msgs/msg/String): the URDF, once at the start (latched);
-- ``/tf`` (tf2_msgs/msg/TFMessage): parent link -> child link of every joint, at ``tf_rate``.
+- ``/robot_description`` (std_msgs/msg/String): the URDF, once at the start (latched), its
+  meshes as ``file://`` URIs of the files they resolve to on the machine that wrote it;
+- ``/tf_static`` (tf2_msgs/msg/TFMessage): parent link -> child link of every URDF joint the
+  model does not move (fixed joints, locked fingers), once at the start (latched);
+- ``/tf`` (tf2_msgs/msg/TFMessage): parent link -> child link of every moving joint, at ``tf_rate``;
+- ``/vfsensor/robot`` (foxglove_msgs/msg/SceneUpdate): the robot's visuals, once at the start
+  (latched): an entity per link in the link's frame, its meshes embedded as binary glTF and
+  its boxes, cylinders and spheres as primitives, so that a viewer draws the robot from the
+  file alone, on any machine.
 """
 
 from __future__ import annotations
 
+import struct
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -45,7 +53,9 @@ DETECTION = "/vfsensor/detection"
 CONTACTS = "/vfsensor/contacts"
 ROBOT_DESCRIPTION = "/robot_description"
 TF = "/tf"
-LATCHED = frozenset({ROBOT_DESCRIPTION})
+TF_STATIC = "/tf_static"
+SCENE = "/vfsensor/robot"
+LATCHED = frozenset({ROBOT_DESCRIPTION, TF_STATIC, SCENE})
 """Topics published once, to be kept for late subscribers (transient-local durability)."""
 KIND_LEVEL = {"none": 0, "intentional": 1, "collision": 2}
 JOINT_STATE_TYPES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
@@ -328,6 +338,285 @@ def _triple(element: ET.Element | None, attribute: str, default: str) -> Array:
     return values
 
 
+def _origin(element: ET.Element | None) -> Array:
+    """The 4x4 transform of a URDF ``<origin xyz rpy>`` (identity without one)."""
+    T = np.eye(4)
+    T[:3, 3] = _triple(element, "xyz", "0 0 0")
+    T[:3, :3] = Rotation.from_euler("xyz", _triple(element, "rpy", "0 0 0")).as_matrix()  # fixed-axis r, p, y
+    return T
+
+
+# ----------------------------------------------------------------------------------------
+# The robot as a viewer draws it, from the result alone: /tf_static and the meshes embedded
+
+
+FOXGLOVE_MSGS = {
+    # foxglove_msgs (ROS 2) as github.com/foxglove/schemas defines them: the names and fields
+    # Foxglove recognizes; written into the bag with each message's schema.
+    "Color": "float64 r\nfloat64 g\nfloat64 b\nfloat64 a\n",
+    "KeyValuePair": "string key\nstring value\n",
+    "ArrowPrimitive": "geometry_msgs/Pose pose\nfloat64 shaft_length\nfloat64 shaft_diameter\nfloat64 head_length\n"
+                      "float64 head_diameter\nfoxglove_msgs/Color color\n",
+    "CubePrimitive": "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n",
+    "SpherePrimitive": "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfoxglove_msgs/Color color\n",
+    "CylinderPrimitive": "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 size\nfloat64 bottom_scale\n"
+                         "float64 top_scale\nfoxglove_msgs/Color color\n",
+    "LinePrimitive": "uint8 LINE_STRIP=0\nuint8 LINE_LOOP=1\nuint8 LINE_LIST=2\nuint8 type\ngeometry_msgs/Pose pose\n"
+                     "float64 thickness\nbool scale_invariant\ngeometry_msgs/Point[] points\n"
+                     "foxglove_msgs/Color color\nfoxglove_msgs/Color[] colors\nuint32[] indices\n",
+    "TriangleListPrimitive": "geometry_msgs/Pose pose\ngeometry_msgs/Point[] points\nfoxglove_msgs/Color color\n"
+                             "foxglove_msgs/Color[] colors\nuint32[] indices\n",
+    "TextPrimitive": "geometry_msgs/Pose pose\nbool billboard\nfloat64 font_size\nbool scale_invariant\n"
+                     "foxglove_msgs/Color color\nstring text\n",
+    "ModelPrimitive": "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nfoxglove_msgs/Color color\n"
+                      "bool override_color\nstring url\nstring media_type\nuint8[] data\n",
+    "SceneEntity": "builtin_interfaces/Time timestamp\nstring frame_id\nstring id\n"
+                   "builtin_interfaces/Duration lifetime\nbool frame_locked\nfoxglove_msgs/KeyValuePair[] metadata\n"
+                   "foxglove_msgs/ArrowPrimitive[] arrows\n"
+                   "foxglove_msgs/CubePrimitive[] cubes\nfoxglove_msgs/SpherePrimitive[] spheres\n"
+                   "foxglove_msgs/CylinderPrimitive[] cylinders\nfoxglove_msgs/LinePrimitive[] lines\n"
+                   "foxglove_msgs/TriangleListPrimitive[] triangles\nfoxglove_msgs/TextPrimitive[] texts\n"
+                   "foxglove_msgs/ModelPrimitive[] models\n",
+    "SceneEntityDeletion": "builtin_interfaces/Time timestamp\nuint8 MATCHING_ID=0\nuint8 ALL=1\nuint8 type\n"
+                           "string id\n",
+    "SceneUpdate": "foxglove_msgs/SceneEntityDeletion[] deletions\nfoxglove_msgs/SceneEntity[] entities\n",
+}
+GLB_MEDIA_TYPE = "model/gltf-binary"
+DEFAULT_RGBA = (0.88, 0.88, 0.9, 1.0)  # a link without a URDF material
+# glTF is y-up, and Foxglove turns a glTF scene +90 deg about x into its z-up frame (as three.js
+# loads it): a root node turned -90 deg about x keeps the vertices in the URDF's own axes.
+_GLTF_ROOT = (-np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5))  # quaternion (x, y, z, w)
+
+
+@dataclass
+class Visual:
+    """One ``<visual>`` of a URDF link.
+
+    Attributes:
+        link: the link's name; origin: (4, 4) the shape in the link frame [m];
+        kind: "mesh", "box", "cylinder" or "sphere";
+        size: (3,) [m]: the box's sides, the cylinder's diameter, diameter and length, the sphere's diameter;
+        rgba: its colour (0..1); path: the mesh file (None for a primitive); scale: (3,) the mesh's scale.
+    """
+
+    link: str
+    origin: Array
+    kind: str
+    size: Array
+    rgba: tuple[float, float, float, float]
+    path: Path | None = None
+    scale: Array | None = None
+
+
+def self_contained_urdf(robot: RobotModel, urdf_text: str | None = None) -> tuple[str, list[str]]:
+    """The URDF as a result file carries it: every mesh as a ``file://`` URI of the absolute
+    path it resolves to on this machine (``package://`` URIs resolve only inside a ROS
+    workspace or with a viewer's package settings); a visual or collision whose mesh is found
+    nowhere is left out. Returns the text and the meshes left out (as the URDF names them).
+
+    Args:
+        robot: whose URDF (its file, xacro expanded, unless ``urdf_text``) and package folders.
+        urdf_text: a URDF text to use instead (its relative paths from the robot's file's folder).
+    """
+    import copy
+
+    from vfsensor.robots import description
+
+    if urdf_text is None:  # the tree the model was built from: xacro expanded, meshes found as it found them
+        root = copy.deepcopy(robot._root)
+    else:
+        try:
+            root = ET.fromstring(urdf_text)
+        except ET.ParseError as exc:
+            raise ModelError(f"cannot parse the URDF text: {exc}") from exc
+    folders = description.search_folders(Path(robot.urdf_path))
+    dropped = []
+    for link in root.iter("link"):
+        for kind in ("visual", "collision"):
+            for element in list(link.findall(kind)):
+                mesh = element.find("geometry/mesh")
+                if mesh is None:
+                    continue
+                found = description.resolve_uri(mesh.get("filename", ""), Path(robot.urdf_path), folders)
+                if found is None:
+                    dropped.append(mesh.get("filename", ""))
+                    link.remove(element)
+                else:
+                    mesh.set("filename", found.resolve().as_uri())
+    return ET.tostring(root, encoding="unicode"), dropped
+
+
+def visuals(urdf_text: str) -> list[Visual]:
+    """The visuals of a URDF (as ``self_contained_urdf`` writes it: meshes as file:// URIs or
+    absolute paths), with their colours (a link's own material, or one named at the top)."""
+    root = ET.fromstring(urdf_text)
+    named = {m.get("name"): m.find("color") for m in root.findall("material")}
+    out = []
+    for link in root.iter("link"):
+        for v in link.findall("visual"):
+            geometry = v.find("geometry")
+            shape = geometry[0] if geometry is not None and len(geometry) else None
+            if shape is None:
+                continue
+            material = v.find("material")
+            color = None
+            if material is not None:
+                color = material.find("color")
+                if color is None:
+                    color = named.get(material.get("name"))
+            rgba = DEFAULT_RGBA
+            if color is not None:
+                values = [float(c) for c in (color.get("rgba") or "").split()]
+                rgba = (values[0], values[1], values[2], values[3]) if len(values) == 4 else DEFAULT_RGBA
+            origin, name = _origin(v.find("origin")), str(link.get("name"))
+            if shape.tag == "mesh":
+                uri = shape.get("filename", "")
+                path = Path(uri[len("file://"):] if uri.startswith("file://") else uri)
+                scale = np.array([float(s) for s in (shape.get("scale") or "1 1 1").split()])
+                out.append(Visual(name, origin, "mesh", np.zeros(3), rgba, path, scale))
+            elif shape.tag == "box":
+                out.append(Visual(name, origin, "box", _triple(shape, "size", "0 0 0"), rgba))
+            elif shape.tag == "cylinder":
+                d, length = 2 * float(shape.get("radius", 0)), float(shape.get("length", 0))
+                out.append(Visual(name, origin, "cylinder", np.array([d, d, length]), rgba))
+            elif shape.tag == "sphere":
+                out.append(Visual(name, origin, "sphere", np.full(3, 2 * float(shape.get("radius", 0))), rgba))
+    return out
+
+
+def static_transforms(urdf_text: str, robot: RobotModel) -> list[tuple[str, str, Array]]:
+    """The URDF joints that do not move in the sensor's model, as (parent link, child link,
+    4x4 child in parent): fixed joints, and joints the model locks (a Panda's fingers), at
+    their locked position. /tf_static carries them, as robot_state_publisher does."""
+    root = ET.fromstring(urdf_text)
+    moving = set(robot.joint_names)
+    out = []
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        parent, child = j.find("parent"), j.find("child")
+        if name in moving or parent is None or child is None or kind in ("floating", "planar"):
+            continue
+        T = _origin(j.find("origin"))
+        value = robot.locked.get(str(name), 0.0) if kind != "fixed" else 0.0
+        if value:
+            axis = _triple(j.find("axis"), "xyz", "1 0 0")
+            axis = axis / np.linalg.norm(axis)
+            M = np.eye(4)
+            if kind == "prismatic":
+                M[:3, 3] = axis * value
+            else:  # revolute, continuous
+                M[:3, :3] = Rotation.from_rotvec(axis * value).as_matrix()
+            T = T @ M
+        out.append((str(parent.get("link")), str(child.get("link")), T))
+    return out
+
+
+def glb(vertices: Any, faces: Any, rgba: tuple[float, float, float, float]) -> bytes:
+    """A binary glTF 2.0 file of one triangle mesh in one colour: vertices (V, 3) [m] in the
+    URDF link's axes, faces (F, 3) vertex indices. (glTF is what Foxglove's ModelPrimitive
+    reads whatever the viewer's settings: STL and OBJ take an "up axis" setting.)"""
+    import json
+
+    v = np.ascontiguousarray(vertices, dtype="<f4").reshape(-1, 3)
+    f = np.ascontiguousarray(faces, dtype="<u4").reshape(-1, 3)
+    blob = v.tobytes() + f.tobytes()
+    material: dict[str, Any] = {"pbrMetallicRoughness": {"baseColorFactor": [float(c) for c in rgba],
+                                                         "metallicFactor": 0.0, "roughnessFactor": 0.8},
+                                "doubleSided": True}
+    if rgba[3] < 1:
+        material["alphaMode"] = "BLEND"
+    doc = {
+        "asset": {"version": "2.0", "generator": "vfsensor"},
+        "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "rotation": list(_GLTF_ROOT)}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0, "mode": 4}]}],
+        "materials": [material],
+        "buffers": [{"byteLength": len(blob)}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": v.nbytes, "target": 34962},
+                        {"buffer": 0, "byteOffset": v.nbytes, "byteLength": f.nbytes, "target": 34963}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": len(v), "type": "VEC3",
+                       "min": v.min(axis=0).tolist() if len(v) else [0, 0, 0],
+                       "max": v.max(axis=0).tolist() if len(v) else [0, 0, 0]},
+                      {"bufferView": 1, "componentType": 5125, "count": f.size, "type": "SCALAR"}],
+    }
+    text = json.dumps(doc, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    blob += b"\0" * (-len(blob) % 4)
+    chunks = struct.pack("<II", len(text), 0x4E4F534A) + text + struct.pack("<II", len(blob), 0x004E4942) + blob
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+def read_glb(data: bytes) -> tuple[Array, NDArray[np.int64], tuple[float, ...]]:
+    """The triangles of a binary glTF as a z-up viewer places them: vertices (V, 3) [m]
+    (each node's transform applied, then glTF's y-up turned to z-up as Foxglove does),
+    faces (F, 3), and the first material's colour. For the files ``glb`` writes (one buffer,
+    float positions, integer indices; node matrices and TRS)."""
+    import json
+
+    data = bytes(data)
+    magic, version, length = struct.unpack_from("<III", data, 0)
+    if magic != 0x46546C67 or version != 2 or length != len(data):
+        raise LogFormatError(f"not a binary glTF 2.0 model ({len(data)} bytes)")
+    pos, doc, blob = 12, None, b""
+    while pos < length:
+        size, kind = struct.unpack_from("<II", data, pos)
+        body = data[pos + 8:pos + 8 + size]
+        if kind == 0x4E4F534A:
+            doc = json.loads(body)
+        elif kind == 0x004E4942:
+            blob = body
+        pos += 8 + size
+    if doc is None:
+        raise LogFormatError("a binary glTF without its JSON chunk")
+    types = {5126: "<f4", 5125: "<u4", 5123: "<u2", 5121: "u1"}
+    widths = {"SCALAR": 1, "VEC3": 3}
+
+    def accessor(i: int) -> Any:
+        a = doc["accessors"][i]
+        view = doc["bufferViews"][a["bufferView"]]
+        start = view.get("byteOffset", 0) + a.get("byteOffset", 0)
+        return np.frombuffer(blob, types[a["componentType"]], a["count"] * widths[a["type"]], start).reshape(
+            a["count"], widths[a["type"]])
+
+    up = np.eye(4)
+    up[:3, :3] = Rotation.from_euler("x", 90, degrees=True).as_matrix()  # y-up -> z-up
+    vertices: list[Array] = []
+    faces: list[NDArray[np.int64]] = []
+    for node in doc.get("nodes", []):
+        if "mesh" not in node:
+            continue
+        T = np.eye(4)
+        if "matrix" in node:
+            T = np.array(node["matrix"], dtype=float).reshape(4, 4).T  # (column-major)
+        else:
+            R = Rotation.from_quat(node.get("rotation", [0, 0, 0, 1])).as_matrix()
+            T[:3, :3] = R * np.asarray(node.get("scale", [1, 1, 1]), dtype=float)
+            T[:3, 3] = node.get("translation", [0, 0, 0])
+        T = up @ T
+        for p in doc["meshes"][node["mesh"]]["primitives"]:
+            v = accessor(p["attributes"]["POSITION"]).astype(float)
+            f = accessor(p["indices"]).reshape(-1, 3).astype(np.int64)
+            faces.append(f + sum(int(len(x)) for x in vertices))
+            vertices.append(v @ T[:3, :3].T + T[:3, 3])
+    rgba = tuple(doc.get("materials", [{}])[0].get("pbrMetallicRoughness", {}).get("baseColorFactor", DEFAULT_RGBA))
+    return np.concatenate(vertices), np.concatenate(faces), rgba
+
+
+def mesh_triangles(path: Path, scale: Any) -> tuple[Array, NDArray[np.int64]]:
+    """A mesh file's triangles, read as Pinocchio reads them (coal, through assimp: DAE, STL,
+    OBJ, ...): vertices (V, 3) [m] scaled, faces (F, 3)."""
+    import coal
+
+    try:
+        mesh = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"cannot read mesh {path}: {str(exc).splitlines()[0] if str(exc) else exc}") from None
+    vertices = np.array(mesh.vertices(), dtype=float).reshape(-1, 3)
+    faces = np.array([[t[0], t[1], t[2]] for t in (mesh.tri_indices(k) for k in range(mesh.num_tris))],
+                     dtype=np.int64).reshape(-1, 3)
+    return vertices, faces
+
+
 # ----------------------------------------------------------------------------------------
 # Results out
 
@@ -353,15 +642,17 @@ class OutputMessages:
         tf_rate: rate [Hz] of ``/tf`` and ``/vfsensor/contacts`` (also sent when the number of
             contacts changes), so that files stay small.
         force_scale: arrow length per force [m/N].
+        scene: publish ``/vfsensor/robot`` (needs the foxglove_msgs types).
     """
 
     def __init__(self, robot: RobotModel, make: Make, urdf_text: str | None = None, tf_rate: float = 50.0,
-                 force_scale: float = 0.01) -> None:
+                 force_scale: float = 0.01, scene: bool = True) -> None:
         self.robot, self.make = robot, make
-        self.urdf_text = urdf_text if urdf_text is not None else Path(robot.urdf_path).read_text()
+        self.urdf_text, self.dropped = self_contained_urdf(robot, urdf_text)
         self.chain = JointChain.from_urdf(self.urdf_text, robot.joint_names)
         self.base = robot.link_names[0]
-        self._fixed = _fixed_links(robot, self.base, self.chain)
+        self._static = static_transforms(self.urdf_text, robot)
+        self.scene = scene
         self.period = 1e9 / tf_rate if tf_rate > 0 else 0.0
         self.force_scale = force_scale
         self._next_view = -(2**63)
@@ -386,6 +677,9 @@ class OutputMessages:
         out: list[Output] = []
         if not self._started:
             out.append((ROBOT_DESCRIPTION, "std_msgs/msg/String", m("std_msgs/msg/String", data=self.urdf_text)))
+            out.append((TF_STATIC, "tf2_msgs/msg/TFMessage", self._transforms(self._static, ns)))
+            if self.scene:
+                out.append((SCENE, "foxglove_msgs/msg/SceneUpdate", self._scene(ns)))
             self._started = True
         out.append((RESIDUAL, "sensor_msgs/msg/JointState",
                     m("sensor_msgs/msg/JointState", header=self._header(ns, ""), name=list(self.robot.joint_names),
@@ -451,37 +745,59 @@ class OutputMessages:
         return m("visualization_msgs/msg/MarkerArray", markers=markers)
 
     def _tf(self, q: Array, ns: int) -> Any:
-        m = self.make
         translations, quaternions = self.chain.transforms(q)
-        transforms = [
+        T = np.tile(np.eye(4), (len(translations), 1, 1))
+        T[:, :3, :3], T[:, :3, 3] = Rotation.from_quat(quaternions).as_matrix(), translations
+        return self._transforms(list(zip(self.chain.parents, self.chain.children, T)), ns)
+
+    def _transforms(self, edges: list[tuple[str, str, Array]], ns: int) -> Any:
+        """A TFMessage of (parent, child, 4x4 child in parent) edges."""
+        m = self.make
+        return m("tf2_msgs/msg/TFMessage", transforms=[
             m("geometry_msgs/msg/TransformStamped", header=self._header(ns, parent), child_frame_id=child,
-              transform=m("geometry_msgs/msg/Transform",
-                          translation=self._vector("geometry_msgs/msg/Vector3", p),
-                          rotation=m("geometry_msgs/msg/Quaternion", x=float(r[0]), y=float(r[1]),
-                                     z=float(r[2]), w=float(r[3]))))
-            for parent, child, p, r in [*zip(self.chain.parents, self.chain.children, translations, quaternions),
-                                        *self._fixed]]
-        return m("tf2_msgs/msg/TFMessage", transforms=transforms)
+              transform=m("geometry_msgs/msg/Transform", rotation=self._quaternion(T),
+                          translation=self._vector("geometry_msgs/msg/Vector3", T[:3, 3])))
+            for parent, child, T in edges])
 
+    def _quaternion(self, T: Array) -> Any:
+        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+        return self.make("geometry_msgs/msg/Quaternion", x=float(x), y=float(y), z=float(z), w=float(w))
 
-def _fixed_links(robot: RobotModel, base: str, chain: JointChain) -> list[tuple[str, str, Array, Array]]:
-    """The fixed transforms /tf needs besides the movable joints': from the base frame, or a
-    joint's child link, to the next joint's parent link where the URDF has fixed joints
-    between them (UR5's world -> base_link), as (parent, child, translation [m], quaternion
-    x, y, z, w), from Pinocchio's frames (both links ride on the same joint)."""
-    import pinocchio as pin
+    def _pose(self, T: Array) -> Any:
+        return self.make("geometry_msgs/msg/Pose", position=self._vector("geometry_msgs/msg/Point", T[:3, 3]),
+                         orientation=self._quaternion(T))
 
-    out = []
-    for i, parent in enumerate(chain.parents):
-        before = base if i == 0 else chain.children[i - 1]
-        if parent == before or not (robot.pin.existFrame(before) and robot.pin.existFrame(parent)):
-            continue
-        a, b = (robot.pin.frames[robot.pin.getFrameId(name)] for name in (before, parent))
-        if a.parentJoint != b.parentJoint:
-            continue
-        T: pin.SE3 = a.placement.inverse() * b.placement
-        out.append((before, parent, np.array(T.translation), Rotation.from_matrix(T.rotation).as_quat()))
-    return out
+    def _scene(self, ns: int) -> Any:
+        """The robot's visuals: an entity per link, in its frame and following it (frame_locked),
+        meshes as embedded binary glTF (each file read once), primitives as Foxglove's."""
+        m = self.make
+        models: dict[tuple[str, tuple[float, ...]], Any] = {}
+        by_link: dict[str, dict[str, list[Any]]] = {}
+        for v in visuals(self.urdf_text):
+            shapes = by_link.setdefault(v.link, {"models": [], "cubes": [], "cylinders": [], "spheres": []})
+            color = m("foxglove_msgs/msg/Color", r=v.rgba[0], g=v.rgba[1], b=v.rgba[2], a=v.rgba[3])
+            pose = self._pose(v.origin)
+            if v.kind == "mesh":
+                assert v.path is not None and v.scale is not None
+                key = (str(v.path), tuple(float(s) for s in v.scale))
+                if key not in models:
+                    models[key] = np.frombuffer(glb(*mesh_triangles(v.path, v.scale), v.rgba), dtype=np.uint8)
+                shapes["models"].append(m("foxglove_msgs/msg/ModelPrimitive", pose=pose, color=color,
+                                          scale=self._vector("geometry_msgs/msg/Vector3", np.ones(3)),
+                                          media_type=GLB_MEDIA_TYPE, data=models[key]))
+            else:
+                size = self._vector("geometry_msgs/msg/Vector3", v.size)
+                if v.kind == "cylinder":
+                    shapes["cylinders"].append(m("foxglove_msgs/msg/CylinderPrimitive", pose=pose, size=size,
+                                                 bottom_scale=1.0, top_scale=1.0, color=color))
+                else:
+                    shapes[f"{'cube' if v.kind == 'box' else 'sphere'}s"].append(
+                        m(f"foxglove_msgs/msg/{'Cube' if v.kind == 'box' else 'Sphere'}Primitive", pose=pose,
+                          size=size, color=color))
+        stamp = self._header(ns).stamp
+        entities = [m("foxglove_msgs/msg/SceneEntity", timestamp=stamp, frame_id=link, id=f"vfsensor/robot/{link}",
+                      frame_locked=True, **shapes) for link, shapes in by_link.items()]
+        return m("foxglove_msgs/msg/SceneUpdate", entities=entities)
 
 
 class SensorAdapter:

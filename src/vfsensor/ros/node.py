@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import importlib.util
 import sys
 from typing import Any
 
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the node until interrupted; returns the exit status."""
     parser = argparse.ArgumentParser(prog="vfsensor-ros2", description=(
         "The virtual force sensor as a ROS 2 node: JointState in; residual, detection, contact wrenches, "
-        "points, markers, /robot_description and /tf out."))
+        "points, markers, /robot_description, /tf_static, /tf and (with foxglove_msgs) /vfsensor/robot out."))
     parser.add_argument("--robot", default="lwr4", help="bundled robot (lwr4, planar3r) or a URDF path")
     parser.add_argument("--joint-states", default="/joint_states", help="JointState topic (default /joint_states)")
     parser.add_argument("--gain", type=float, default=50.0, help="observer gain K_I [1/s] (default 50)")
@@ -66,11 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from vfsensor.sensor import VirtualForceSensor
 
+    # /vfsensor/robot (the meshes for Foxglove) needs ROS 2's foxglove_msgs package
+    scene = importlib.util.find_spec("foxglove_msgs") is not None
     try:
         sensor = VirtualForceSensor(args.robot, gain=args.gain)
         make = rclpy_factory()
         adapter = SensorAdapter(sensor, make, args.joint_states, args.tolerance, tf_rate=args.tf_rate,
-                                force_scale=args.force_scale)
+                                force_scale=args.force_scale, scene=scene)
     except VfsensorError as exc:
         print(f"vfsensor-ros2: error: {exc}", file=sys.stderr)
         return 1
@@ -94,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
 
     node.create_subscription(JointState, args.joint_states, on_joint_state, 100)
     node.get_logger().info(f"vfsensor: {sensor.robot.name}, joints {', '.join(sensor.robot.joint_names)} "
-                           f"from {args.joint_states}")
+                           f"from {args.joint_states}"
+                           + ("" if scene else "; no foxglove_msgs package: /vfsensor/robot is not published"))
     # what is built is built: Python's full collections during the spin skip it (with a sensor
     # built, a full collection traverses it in 10-14 ms, ten control cycles)
     gc.freeze()
