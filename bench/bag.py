@@ -9,6 +9,12 @@ runs the first S seconds (default 20) through the whole sensor and ``BagWriter``
 second and output size. The efforts are smooth signals, not the arm's dynamics, so the
 sensor reports a contact throughout: every topic on every tick, the largest output.
 The figures are printed as JSON and, with ``--out``, written to FILE.
+
+``python bench/bag.py --figures DIR``: instead, a Panda result bag (a push recorded as a
+JointState bag, run through ``vfsensor estimate``), its time plot and 3D view drawn by
+``vfsensor plot`` into DIR/bag_result.png and DIR/bag_scene.png, and what Foxglove's MCAP
+reader finds in it printed as JSON: topics and types, /tf_static and /tf frames, whether
+every mesh of /robot_description resolves, the embedded meshes (each read back by assimp).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, rosbags_factory
+from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, rosbags_factory, write_joint_states
 from vfsensor.model import RobotModel
 from vfsensor.sensor import VirtualForceSensor
 
@@ -104,28 +110,61 @@ def process(path: Path, seconds: float, out: Path) -> dict[str, float]:
             "output_mib": round(sum(f.stat().st_size for f in out.iterdir()) / 2**20, 2)}
 
 
-def figures(out_dir: Path) -> None:
-    """The push of ``vfsensor simulate push-link4`` (a tracked hand at the true point) as a
-    result bag, its time plot and its 3D view drawn from the bag alone."""
-    from vfsensor.plot import plot_scene, save_plot
+def figures(out_dir: Path) -> dict[str, object]:
+    """A Panda's push (``push-link4`` on the Panda, 20 N on its link 4 from t = 1 s) recorded
+    as a JointState bag with wall-clock stamps and run through ``vfsensor estimate
+    --localize residual`` into a result bag; its time plot and its 3D view drawn from the bag
+    alone (``vfsensor plot``); and what an independent reader finds in it (``inspect``)."""
+    from vfsensor.cli import main as cli
     from vfsensor.sim.scenarios import scenario
 
-    cols = scenario("push-link4").run(3.0, None, False).columns()
-    robot = RobotModel("lwr4")
-    sensor = VirtualForceSensor(robot)
-    n = robot.n
+    robot = RobotModel("panda")
+    run = scenario("push-link4").run(3.0, None, False, robot, 4)
     out_dir.mkdir(parents=True, exist_ok=True)
-    bag = out_dir / "push-link4"
-    with BagWriter(bag, robot) as writer:
-        for i in range(len(cols["t"])):
-            hand = np.array([[cols["f1_px"][i], cols["f1_py"][i], cols["f1_pz"][i]]])
-            writer.write(sensor.update(cols["t"][i], [cols[f"q{j + 1}"][i] for j in range(n)],
-                                       [cols[f"tau{j + 1}"][i] for j in range(n)],
-                                       [cols[f"dq{j + 1}"][i] for j in range(n)],
-                                       hands=hand if np.all(np.isfinite(hand)) else None))
-    save_plot(bag, out_dir / "bag_result.png", "push-link4 (result bag): 20 N on link 4 from t = 1 s")
-    fig = plot_scene(bag, [0.9, 1.5, 2.5])
-    fig.savefig(out_dir / "bag_scene.png", dpi=110)
+    with tempfile.TemporaryDirectory() as tmp:
+        joints, bag = Path(tmp) / "joints", Path(tmp) / "panda-push"
+        write_joint_states(joints, 1_766_000_000.0 + np.asarray(run.t), robot.joint_names, run.q, run.tau, run.dq)
+        assert cli(["estimate", str(joints), "--robot", "panda", "--localize", "residual", "--out", str(bag)]) == 0
+        assert cli(["plot", str(bag), "--out", str(out_dir / "bag_result.png"),
+                    "--title", "Panda push (result bag): 20 N on link 4 from t = 1 s"]) == 0
+        assert cli(["plot", str(bag), "--scene", "0.9,1.5,2.5", "--out", str(out_dir / "bag_scene.png")]) == 0
+        return inspect(bag)
+
+
+def inspect(bag: Path) -> dict[str, object]:
+    """A result bag as Foxglove's MCAP library and ROS 2 decoder read it: its topics (type,
+    messages), the frames of /tf_static and /tf, whether every mesh of /robot_description
+    resolves on this machine, and the embedded glTF models (each read back by assimp)."""
+    import xml.etree.ElementTree as ET
+
+    import coal
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    topics: dict[str, dict[str, object]] = {}
+    first: dict[str, object] = {}
+    with (bag / f"{bag.name}.mcap").open("rb") as fh:
+        for schema, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            entry = topics.setdefault(channel.topic, {"type": schema.name, "messages": 0})
+            entry["messages"] = int(entry["messages"]) + 1  # type: ignore[call-overload]
+            first.setdefault(channel.topic, msg)
+    uris = [m.get("filename", "") for m in ET.fromstring(first["/robot_description"].data).iter("mesh")]  # type: ignore
+    resolved = [u for u in uris if u.startswith("file://") and Path(u[len("file://"):]).is_file()]
+    models, read = 0, 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for entity in first["/vfsensor/robot"].entities:  # type: ignore[attr-defined]
+            for model in entity.models:
+                models += 1
+                (Path(tmp) / "m.glb").write_bytes(bytes(model.data))
+                read += coal.MeshLoader().load(str(Path(tmp) / "m.glb"), np.ones(3)).num_tris > 0
+    edges = {name: [f"{ts.header.frame_id} -> {ts.child_frame_id}" for ts in first[name].transforms]  # type: ignore
+             for name in ("/tf_static", "/tf")}
+    return {"topics": topics, "tf_static": edges["/tf_static"], "tf": edges["/tf"],
+            "robot_description_meshes": {"total": len(uris), "resolve": len(resolved),
+                                         "package_uris": sum(u.startswith("package://") for u in uris)},
+            "embedded_models": {"count": models, "read_by_assimp": int(read),
+                                "links": [e.frame_id for e in first["/vfsensor/robot"].entities]},  # type: ignore
+            "bag_mib": round(sum(f.stat().st_size for f in bag.iterdir()) / 2**20, 2)}
 
 
 def in_fresh_process(*args: str) -> dict[str, float]:
@@ -139,7 +178,8 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--process", type=float, default=20.0, metavar="SECONDS")
     parser.add_argument("--out")
-    parser.add_argument("--figures", metavar="DIR", help="instead, write a result bag of push-link4 and its figures")
+    parser.add_argument("--figures", metavar="DIR",
+                        help="instead, a Panda result bag's figures, and what an independent reader finds in it")
     parser.add_argument("--read", help=argparse.SUPPRESS)
     parser.add_argument("--run", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -150,7 +190,7 @@ def main() -> None:
         print(json.dumps(process(Path(args.run[0]), float(args.run[1]), Path(args.run[2]))))
         return
     if args.figures:
-        figures(Path(args.figures))
+        print(json.dumps(figures(Path(args.figures)), indent=2))
         return
     robot = RobotModel("lwr4")
     results: dict[str, object] = {}

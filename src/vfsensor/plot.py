@@ -229,7 +229,7 @@ def plot_result(result: Result, title: str | None = None) -> Any:
         ax_d.set_yticks(range(1, n + 1))
         ax_d.set_ylabel("isolated link")
         ax_d.legend(loc="upper left", ncol=2, fontsize=8, frameon=False, markerscale=2.5)
-    axes[-1].set_xlabel("time from the log's start [s]" + (f" (t0 = {t0:.9g} s)" if t0 else ""))
+    axes[-1].set_xlabel("time from the log's start [s]" + (f" (t0 = {t0:.3f} s)" if t0 else ""))
     axes[-1].set_xlim(0.0, x[-1])
     return fig
 

@@ -14,8 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="figure file (PNG, PDF or SVG by suffix; default: RESULT with .png)")
     p.add_argument("--title", help="figure title (default: the result's file name)")
     p.add_argument("--scene", metavar="T,T,...",
-                   help="instead, the robot and its force arrows in 3D at these times [s], drawn from a result "
-                        "bag's /robot_description, /tf and /vfsensor/contacts (what Foxglove's 3D panel shows)")
+                   help="instead, the robot and its force arrows in 3D at these times [s] from the result's start, "
+                        "drawn from a result bag's /vfsensor/robot meshes, /tf_static, /tf and /vfsensor/contacts "
+                        "(what Foxglove's 3D panel shows)")
     p.set_defaults(run=run)
 
 
