@@ -149,3 +149,17 @@ def test_the_cli_names_the_message_or_warns_once(tmp_path: Path, lwr4: RobotMode
     assert len(warnings) == 1 and f"skipped 30 of {N} messages" in warnings[0]
     rows = (tmp_path / "r.csv").read_text().splitlines()
     assert len(rows) == 1 + N - 30
+
+
+def test_velocities_are_checked_unless_left_unused(tmp_path: Path, lwr4: RobotModel) -> None:
+    """A NaN velocity is a fault, named by message and joint; with use_dq=False (--no-dq) the
+    velocities are neither read nor checked, as a table's."""
+    q, dq, tau = signals(lwr4, 4)
+    dq[77, 2] = np.nan
+    write(tmp_path / "b", lwr4, regular(), q, dq, tau)
+    with pytest.raises(LogFormatError, match=rf"message 77 \(t = 1\.077000000 s\), column 'dq:{lwr4.joint_names[2]}' "
+                                             "has missing, NaN or infinite values"):
+        read_bag(tmp_path / "b", lwr4)
+    log = read_bag(tmp_path / "b", lwr4, use_dq=False)
+    assert log.dq is None and len(log.t) == N
+    np.testing.assert_array_equal(log.q, q)

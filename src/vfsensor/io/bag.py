@@ -72,7 +72,7 @@ def is_bag(path: str | Path) -> bool:
 
 
 def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states", chunk_size: int = 65536,
-             tolerance: float = 0.0, tolerate_faults: bool = False) -> Iterator[Log]:
+             tolerance: float = 0.0, tolerate_faults: bool = False, use_dq: bool = True) -> Iterator[Log]:
     """The joint signals of a bag, as consecutive logs of at most ``chunk_size`` samples.
 
     The samples are checked as a table's rows are (``vfsensor.io.log``): finite values,
@@ -90,6 +90,7 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
         chunk_size: samples per yielded log (memory stays flat in the bag's length).
         tolerance: largest stamp difference [s] of messages that split one sample's joints.
         tolerate_faults: skip faulty samples instead of raising.
+        use_dq: read and check the velocities (False: ``Log.dq`` is None, as for a table).
 
     Yields:
         ``Log(t (N,) [s], q (N, n) [rad], tau (N, n) [Nm], dq (N, n) [rad/s] or None)``; the
@@ -110,7 +111,7 @@ def iter_bag(path: str | Path, robot: RobotModel, *, topic: str = "/joint_states
                              "or a ROS 1 .bag)")
     faults = _Faults(where, tolerate_faults)
     merger = JointStateMerger(robot.joint_names, where, tolerance, on_fault=faults.merger, ordered=False)
-    checks = _BagChecks(path, topic, robot, tolerate_faults)
+    checks = _BagChecks(path, topic, robot, tolerate_faults, use_dq)
     ready: Log | None = None  # a checked chunk, held until the next one (a lone sample is refused)
     samples = 0
     try:
@@ -208,16 +209,16 @@ class _MessageChecks(_Checks):
 class _BagChecks:
     """``vfsensor.io.log``'s checks of a table, run on each chunk of a bag's samples."""
 
-    def __init__(self, path: Path, topic: str, robot: RobotModel, tolerate: bool) -> None:
+    def __init__(self, path: Path, topic: str, robot: RobotModel, tolerate: bool, use_dq: bool) -> None:
         self.where = Path(f"{path} {topic}")  # (named in the checks' warnings)
-        self.robot, self.tolerate = robot, tolerate
+        self.robot, self.tolerate, self.use_dq = robot, tolerate, use_dq
         self._checks: _MessageChecks | None = None
 
     def log(self, chunk: _Chunk, faults: _Faults) -> Log:
         """The chunk's samples as a log, checked; faulty samples noted in ``faults`` and left out."""
         k = chunk.size
         t, q, tau = seconds(chunk.t[:k]), chunk.q[:k], chunk.tau[:k]
-        dq = chunk.dq[:k] if chunk.has_dq else None
+        dq = chunk.dq[:k] if chunk.has_dq and self.use_dq else None
         if self._checks is None:  # (velocities or none: known from the first sample)
             names = self.robot.joint_names
             layout = _Layout([f"q:{nm}" for nm in names], [f"tau:{nm}" for nm in names],

@@ -109,8 +109,8 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
         extra: carry the other columns in ``Log.extra`` (False: leave them unread, which is faster).
 
     A bag is read by ``vfsensor.io.bag.iter_bag(path, robot, topic=joint_states,
-    chunk_size=chunk_size, tolerate_faults=tolerate_faults)`` (faulty samples are skipped);
-    ``use_dq`` and ``extra`` apply to tables.
+    chunk_size=chunk_size, tolerate_faults=tolerate_faults, use_dq=use_dq)`` (faulty samples
+    are skipped); ``extra`` applies to tables.
 
     Raises LogFormatError naming the file (and line and column) on bad input.
     """
@@ -125,7 +125,7 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
             raise LogFormatError(f"{path}: reading ROS bags needs vfsensor.io.bag, which is not available "
                                  f"({exc}); convert the log to .csv or .parquet") from None
         return iter_bag(path, robot, topic=joint_states, chunk_size=chunk_size,  # type: ignore[no-any-return]
-                        tolerate_faults=tolerate_faults)
+                        tolerate_faults=tolerate_faults, use_dq=use_dq)
     return _iter_table(Path(path), robot, chunk_size, use_dq, tolerate_faults, extra)
 
 
