@@ -269,15 +269,16 @@ def test_bags_are_dispatched_to_the_bag_reader(lwr4: RobotModel, tmp_path: Path,
 
     class Reader:  # records the dispatch decision only; the bag reading is tested with the bag reader
         @staticmethod
-        def iter_bag(path, robot, topic, chunk_size):
-            calls.append((Path(path), robot, topic, chunk_size))
+        def iter_bag(path, robot, topic, chunk_size, tolerate_faults, use_dq):
+            calls.append((Path(path), robot, topic, chunk_size, tolerate_faults, use_dq))
             return iter(())
 
     monkeypatch.setitem(sys.modules, "vfsensor.io.bag", Reader)
     for path in (bag, tmp_path / "x.db3", tmp_path / "x.bag", tmp_path):
-        assert list(iter_log(path, lwr4, joint_states="/arm/joint_states", chunk_size=10)) == []
+        assert list(iter_log(path, lwr4, joint_states="/arm/joint_states", chunk_size=10, tolerate_faults=True,
+                             use_dq=False)) == []
     assert [c[0] for c in calls] == [bag, tmp_path / "x.db3", tmp_path / "x.bag", tmp_path]
-    assert all(c[1] is lwr4 and c[2] == "/arm/joint_states" and c[3] == 10 for c in calls)
+    assert all(c[1:] == (lwr4, "/arm/joint_states", 10, True, False) for c in calls)
 
 
 @pytest.mark.parametrize("suffix", ["csv", "parquet"])
