@@ -12,7 +12,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from scipy.spatial.transform import Rotation
 
-from vfsensor.errors import InputError, LogFormatError, OutputError
+from vfsensor.errors import InputError, LogFormatError, OutputError, VfsensorWarning
 from vfsensor.io.bag import TYPESTORE, BagWriter, iter_bag, read_bag, rosbags_factory, write_joint_states
 from vfsensor.io.log import Log, read_log
 from vfsensor.io.table import read_table, write_table
@@ -116,7 +116,8 @@ def test_no_effort_wrong_topic_and_no_velocities(tmp_path: Path, lwr4: RobotMode
 
 def test_split_publishers_merged_and_zero_stamps(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -> None:
     """Joints 1-4 (with a gripper) and 5-7 in separate messages, the second part sometimes
-    first, one part lost; header stamps zero in a second bag (receive time used)."""
+    first, one part lost (named, or skipped when tolerated); header stamps zero in a second
+    bag (receive time used)."""
     make, n, N = rosbags_factory(), lwr4.n, 50
     log = csv_log
     lost = 20
@@ -145,13 +146,24 @@ def test_split_publishers_merged_and_zero_stamps(tmp_path: Path, lwr4: RobotMode
                     if i == lost and not extra:
                         continue
                     w.write(c, ns + 1000, message(i, js, 0 if zero else ns, extra))
-    split = read_bag(tmp_path / "split", lwr4)
+    with pytest.raises(LogFormatError, match=r"split /joint_states: message 40 \(t = 1\.020000000 s\) lacks "
+                                             r"joint\(s\) lwr_joint_5, lwr_joint_6, lwr_joint_7 of the robot"):
+        read_bag(tmp_path / "split", lwr4)
+    with pytest.warns(VfsensorWarning, match=r"skipped 1 of 99 messages \(tolerated faults: 1 lacking a joint\)"):
+        split = read_bag(tmp_path / "split", lwr4, tolerate_faults=True)
     keep = np.arange(N) != lost
     np.testing.assert_allclose(split.t, 1 + log.t[:N][keep], atol=1e-12)
     np.testing.assert_array_equal(split.q, log.q[:N][keep])
     np.testing.assert_array_equal(split.tau, log.tau[:N][keep])
     zero = read_bag(tmp_path / "zero", lwr4)
     np.testing.assert_allclose(zero.t, 1 + log.t[:N] + 1e-6, atol=1e-12)
+
+
+def same_xml(a: str, b: str) -> bool:
+    """Whether two XML texts are the same document (formatting and comments aside)."""
+    import xml.etree.ElementTree as ET
+
+    return ET.canonicalize(a, strip_text=True) == ET.canonicalize(b, strip_text=True)
 
 
 def read_back(path: Path) -> dict[str, list[tuple[str, int, object]]]:
@@ -181,7 +193,8 @@ def test_result_bag_reads_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -
         "/vfsensor/contact_1/wrench": "geometry_msgs/msg/WrenchStamped",
         "/vfsensor/contact_1/point": "geometry_msgs/msg/PointStamped",
         "/vfsensor/contact_1/force_std": "geometry_msgs/msg/Vector3Stamped",
-        "/vfsensor/contacts": "visualization_msgs/msg/MarkerArray", "/tf": "tf2_msgs/msg/TFMessage"}
+        "/vfsensor/contacts": "visualization_msgs/msg/MarkerArray", "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage", "/vfsensor/robot": "foxglove_msgs/msg/SceneUpdate"}
     stamps = {e.t: e for e in estimates}
     by_ns = {stamp_ns(e.t): e for e in estimates}
     assert len(stamps) == len(log.t)
@@ -226,9 +239,15 @@ def test_result_bag_reads_back(tmp_path: Path, lwr4: RobotModel, csv_log: Log) -
             np.testing.assert_allclose([tip.x, tip.y, tip.z], c.point, atol=1e-12)
             np.testing.assert_allclose(np.subtract([tip.x, tip.y, tip.z], [tail.x, tail.y, tail.z]),
                                        0.01 * c.force, atol=1e-12)
-    # The URDF once, at the start, latched for late subscribers.
+    # The URDF once, at the start, latched for late subscribers (the LWR's has no mesh to rewrite);
+    # /tf_static once too: the flange, fixed to link 7.
     (_, ns0, description), = topics["/robot_description"]
-    assert ns0 == stamp_ns(log.t[0]) and description.data == lwr4.urdf_path.read_text()  # type: ignore
+    assert ns0 == stamp_ns(log.t[0])
+    assert same_xml(description.data, lwr4.urdf_path.read_text())  # type: ignore[attr-defined]
+    (_, ns0, static), = topics["/tf_static"]
+    assert ns0 == stamp_ns(log.t[0])
+    assert [(ts.header.frame_id, ts.child_frame_id) for ts in static.transforms] == [  # type: ignore[attr-defined]
+        ("lwr_link_7", "lwr_flange")]
     # /tf at about 50 Hz; composing the joints' transforms gives Pinocchio's link frames.
     tf = topics["/tf"]
     assert abs(len(tf) - 50 * (log.t[-1] - log.t[0])) < 5
@@ -357,7 +376,7 @@ def test_residual_only_result(tmp_path: Path, lwr4: RobotModel) -> None:
         for i in range(30):
             writer.write(SimpleNamespace(t=1.0 + i * 1e-3, residual=r[i]))
     topics = read_back(tmp_path / "r")
-    assert set(topics) == {"/robot_description", "/vfsensor/residual"}
+    assert set(topics) == {"/robot_description", "/tf_static", "/vfsensor/robot", "/vfsensor/residual"}
     np.testing.assert_array_equal([m.effort for _, _, m in topics["/vfsensor/residual"]], r)  # type: ignore
 
 
@@ -380,7 +399,7 @@ def test_result_mcap_decodes_with_foxglove_mcap_library(tmp_path: Path, lwr4: Ro
         decoded = {}
         for _, channel, message, msg in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append((message.log_time, msg))
-    assert decoded["/robot_description"][0][1].data == lwr4.urdf_path.read_text()
+    assert same_xml(decoded["/robot_description"][0][1].data, lwr4.urdf_path.read_text())
     assert [ns for ns, _ in decoded["/vfsensor/residual"]] == [stamp_ns(t) for t in log.t[1000:1100]]
     tf = decoded["/tf"][0][1].transforms
     assert [(ts.header.frame_id, ts.child_frame_id) for ts in tf] == list(zip(lwr4.link_names[:-1],
