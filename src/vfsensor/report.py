@@ -117,46 +117,106 @@ def summary(single: Run, double: Run) -> dict[str, Any]:
     }
 
 
-def _xyz(ax: Any, t: Array, values: Array, style: str = "-", label: str = "") -> None:
-    for j, (name, color) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
-        ax.plot(t, values[:, j], style, color=color, lw=1.2, label=f"{label}{name}")
+AXES = (("x", "tab:red"), ("y", "tab:green"), ("z", "tab:blue"))  # one colour per base-frame axis
+
+
+def _xyz(ax: Any, t: Array, values: Array, style: str = "-") -> None:
+    """Plot the x, y, z columns of ``values`` (N, 3) against ``t`` (N,), one colour per axis."""
+    for j, (_, color) in enumerate(AXES):
+        ax.plot(t, values[:, j], style, color=color, lw=1.2)
+
+
+def _legend_right(ax: Any, handles: list[Any], title: str | None = None) -> None:
+    """A legend beside the panel, right of its axes, so that it never covers the data."""
+    ax.legend(handles=handles, title=title, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7,
+              title_fontsize=7, frameon=False, borderaxespad=0.0, handlelength=2.4)
+
+
+def _axis_handles() -> list[Any]:
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], color=color, lw=2, label=f"{name} (base frame)") for name, color in AXES]
 
 
 def plot_run(run: Run, path: Path, title: str) -> Path:
-    """Residual, estimated vs true force per contact, contact-point position error.
-
-    Force panels: the estimate F^ (solid), the true force F (dashed) and its observable part
-    P F (dotted), the most any estimate from the residual can recover.
-    """
-    t = run.array("t")
-    rows = 2 + len(run.hands)
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows), sharex=True, constrained_layout=True)
-    axes[0].plot(t, run.array("residual"), lw=1)
-    axes[0].plot(t, run.array("tau_ext"), "k:", lw=0.6)
-    axes[0].set_ylabel("residual r [Nm]")
-    axes[0].legend([f"r{j + 1}" for j in range(run.array("residual").shape[1])] + ["true"], ncol=8,
-                   fontsize=7, loc="upper right")
-    for k, hand in enumerate(run.hands):
-        ax = axes[1 + k]
-        _xyz(ax, t, run.array("force", hand.label), "-", "F^")
-        _xyz(ax, t, run.array("true_force", hand.label), "--", "F")
-        _xyz(ax, t, run.array("seen_force", hand.label), ":", "PF")  # the part the residual sees
-        ax.set_ylabel(f"F{k + 1}, link {hand.link} [N]")
-        ax.legend(ncol=6, fontsize=7, loc="upper right")
-    for k, hand in enumerate(run.hands):
-        err = run.array("error", hand.label) * 1e3
-        _xyz(axes[-1], t, err, "-" if k == 0 else "--", f"c{k + 1} ")
-    axes[-1].set_ylabel("p_c - p_d [mm]")
-    axes[-1].set_xlabel("t [s]")
-    axes[-1].legend(ncol=6, fontsize=7, loc="upper right")
-    fig.suptitle(title)
+    """Save :func:`run_figure` as a PNG at ``path`` and return ``path``."""
+    fig = run_figure(run, title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
+def run_figure(run: Run, title: str) -> Any:
+    """The figure of a control experiment: residual, force per contact, contact-point motion.
+
+    Panels, top to bottom, against time t [s]:
+
+    * the residual r_j of every joint [Nm] (the estimated external joint torque), with the
+      true external torque tau_ext that MuJoCo applied (black dotted);
+    * per contact k, its force [N] in the robot's base frame, one colour per axis (x red,
+      y green, z blue): the estimate F^ (solid), the true force F the hand applied (dashed)
+      and P F, the part of F the residual can observe at that point (dotted): P projects on
+      the force directions that do work on the joints, so P F is the most any estimate from
+      the residual can recover, and F^ follows P F where it departs from F;
+    * p_c - p_d [mm], base frame: how far each contact point has moved from where the
+      admittance controller latched it when the contact began (contact 1 solid, 2 dashed).
+
+    Every legend stands right of its panel, off the data.
+
+    Args:
+        run: the recorded experiment.
+        title: figure title.
+
+    Returns:
+        The matplotlib Figure (one Axes per panel, top to bottom).
+    """
+    from matplotlib.lines import Line2D
+
+    t = run.array("t")
+    rows = 2 + len(run.hands)
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.3 * rows), sharex=True, constrained_layout=True)
+    residual = run.array("residual")
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(residual.shape[1]):
+        axes[0].plot(t, residual[:, j], lw=1, color=cycle[j % len(cycle)])
+    axes[0].plot(t, run.array("tau_ext"), "k:", lw=0.6)
+    axes[0].set_ylabel("residual r [Nm]")
+    _legend_right(axes[0], [Line2D([], [], color=cycle[j % len(cycle)], lw=2, label=f"r{j + 1}: joint {j + 1}")
+                            for j in range(residual.shape[1])]
+                  + [Line2D([], [], color="k", ls=":", lw=1, label="tau_ext: true\nexternal torque")],
+                  "estimated external torque")
+    styles = [Line2D([], [], color="0.3", ls="-", lw=1.2, label="F^: estimate"),
+              Line2D([], [], color="0.3", ls="--", lw=1.2, label="F: true force"),
+              Line2D([], [], color="0.3", ls=":", lw=1.2, label="PF: observable\npart of F")]
+    for k, hand in enumerate(run.hands):
+        ax = axes[1 + k]
+        _xyz(ax, t, run.array("force", hand.label), "-")
+        _xyz(ax, t, run.array("true_force", hand.label), "--")
+        _xyz(ax, t, run.array("seen_force", hand.label), ":")  # the part the residual sees
+        ax.set_ylabel(f"contact {k + 1}, link {hand.link}\nforce [N]")
+        _legend_right(ax, styles + _axis_handles(), f"force on link {hand.link}")
+    for k, hand in enumerate(run.hands):
+        err = run.array("error", hand.label) * 1e3
+        _xyz(axes[-1], t, err, "-" if k == 0 else "--")
+    axes[-1].set_ylabel("p_c - p_d [mm]")
+    axes[-1].set_xlabel("t [s]")
+    contacts = [Line2D([], [], color="0.3", ls="-" if k == 0 else "--", lw=1.2,
+                       label=f"contact {k + 1} (link {hand.link})") for k, hand in enumerate(run.hands)]
+    _legend_right(axes[-1], contacts + _axis_handles(), "contact point moved\nfrom where latched")
+    fig.suptitle(f"{title}\nforces and displacements in the robot's base frame")
+    return fig
+
+
 def camera_views(single: Run, double: Run, out: Path) -> list[Path]:
-    """Figs. 10 and 12: the kept camera frames, robot filtered out, contacts marked."""
+    """Figs. 10 and 12: the kept camera frames, robot filtered out, contacts marked.
+
+    Args:
+        single, double: the two experiments (a run without camera frames adds none).
+        out: output folder.
+
+    Returns:
+        The PNGs written, ``camera_<run>_<k>.png``.
+    """
     from vfsensor.model import RobotModel
     from vfsensor.perception.figure import plot_perception
     from vfsensor.perception.pipeline import DepthPerception
@@ -169,7 +229,7 @@ def camera_views(single: Run, double: Run, out: Path) -> list[Path]:
         for k, (t, q, depth, truth) in enumerate(run.frames):
             contacts = perception.process(q, depth)
             path = out / f"camera_{name}_{k + 1}.png"
-            title = f"{name} contact, t = {t:.2f} s: located (colour) vs true (white) contact points"
+            title = f"{name} contact, t = {t:.2f} s"
             paths.append(plot_perception(path, run.camera, depth, perception.last, contacts, truth, title))
         perception.close()
     return paths
