@@ -1,5 +1,6 @@
 # make test: install into .venv from the lock and run ruff, mypy and pytest (make test-fast: the tests under a minute).
 # make demo: install from the lock and run the main job on the bundled simulation (writes demo-out/).
+# make docs: the HTML documentation in docs/_build/html, from docs/*.md and the docstrings (a warning fails it).
 # make lock: re-resolve requirements.lock.txt after editing pyproject.toml (make lock-upgrade: newest versions).
 # make test-latest: the whole suite on the newest versions pyproject.toml allows, in .venv-latest (not in CI).
 PY ?= python3
@@ -56,6 +57,11 @@ demo: lock-check $(STAMP)
 
 bench: lock-check $(STAMP)
 	$(BIN)/python bench/run.py
+
+# Sphinx from the lock (the docs extra); -E re-reads every page and docstring, so that -W sees every warning.
+docs: lock-check $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -E -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 # The locking tool, at a pinned version, in a venv of its own.
 $(TOOLS)/bin/uv:
