@@ -73,9 +73,13 @@ DOCS = sorted((ROOT / "docs").glob("*.md"))
 PAGES = [ROOT / "README.md", *DOCS]
 INLINE = re.compile(r"`((?:vfsensor|python|pytest|make)(?:\s[^`]*)?)`")
 BARE_NAME = re.compile(r"(vfsensor( [a-z][a-z0-9-]*){0,2}|make [a-z-]+)")
-# commands that take minutes each (benchmarks writing bench/*.json, the closed-loop demo): run
-# when VFSENSOR_DOCS_LONG=1, as `VFSENSOR_DOCS_LONG=1 pytest tests/test_examples.py -k long`
-LONG = ("python bench/", "vfsensor bench", "vfsensor demo")
+# the benchmarks that take over a minute each (1.5-3 min, the 1 h logs more; together about an
+# hour on 2 cores): run when VFSENSOR_DOCS_LONG=1, as
+# `VFSENSOR_DOCS_LONG=1 pytest tests/test_examples.py -k long`. Every other command runs in the
+# slow tier (the demo, the speed benchmark and the bag figures among them, under a minute each).
+LONG = ("python bench/camera_free.py", "python bench/robots.py", "python bench/accuracy.py", "python bench/io.py",
+        "python bench/bag.py --minutes", "python bench/live.py", "python bench/host.py",
+        "vfsensor bench --offline-minutes")
 RUN_LONG = os.environ.get("VFSENSOR_DOCS_LONG") == "1"
 
 
@@ -133,6 +137,7 @@ def test_the_docs_show_commands() -> None:
     assert len(DOCS) >= 5
     every = [c for page in DOCS for c in shown(page)]
     assert any(c.startswith("vfsensor ") for c in every) and any(is_long(c) for c in every)
+    assert all(c.startswith(("vfsensor ", "python ", "pytest ")) for c in every)  # each one run_shown knows
 
 
 @pytest.mark.slow
