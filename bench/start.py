@@ -69,7 +69,8 @@ def main() -> None:
         commands = {
             "floor": [sys.executable, "-c", "import numpy, pinocchio"],
             "help": [sys.executable, "-m", "vfsensor", "--help"],
-            "residual": [sys.executable, "-m", "vfsensor", "residual", str(log), "--out", str(out)],
+            "residual": [sys.executable, "-m", "vfsensor", "residual", str(log), "--robot", "lwr4", "--out",
+                         str(out)],
         }
         for argv in commands.values():  # the bytecode is written here, not timed
             timed(argv, env)

@@ -38,7 +38,7 @@ def clean(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.
     log = folder / "push.csv"
     assert main(["simulate", "push-link4", "--duration", "0.4", "--out", str(log)]) == 0
     out = folder / "r.csv"
-    assert main(["residual", str(log), "--out", str(out)]) == 0
+    assert main(["residual", str(log), "--robot", "lwr4", "--out", str(out)]) == 0
     return log, read_table(out)
 
 
@@ -162,6 +162,7 @@ LOG_CASES: list[tuple[str, Callable[[Path, Path], Path], str]] = [
      "error: cannot read bag"),
     ("bom", text_edit(lambda ls: b"\xef\xbb\xbf" + b"\n".join(ls)), "same"),
     ("leading blank lines", text_edit(lambda ls: b"\n \n\r\n" + b"\n".join(ls)), "same"),
+    ("one blank line", text_edit(lambda ls: b"\n".join([*ls[:100], b"", *ls[100:]])), "same"),
     ("blank lines inside", text_edit(lambda ls: b"\n".join([*ls[:100], b"", b"   ", *ls[100:]])), "same"),
     ("crlf", text_edit(lambda ls: b"\r\n".join(ls) + b"\r\n"), "same"),
     ("trailing blank lines", text_edit(lambda ls: b"\n".join(ls) + b"\n\n\n  \n"), "same"),
@@ -171,8 +172,9 @@ LOG_CASES: list[tuple[str, Callable[[Path, Path], Path], str]] = [
                                                                    for ln in ls[1:]])), "same"),
     ("parquet", parquet_of(pa.table), "same"),
     ("parquet float32 q", parquet_of(lambda c: pa.table(c | {"q1": c["q1"].astype(np.float32)})), "close"),
-    ("50 Hz", column_edit(slow), "warning: the sample rate is 50 Hz, under 100 Hz"),
-    ("time gap", column_edit(gap), "warning: line 202: a time gap of 0.501 s"),
+    ("50 Hz", column_edit(slow), "warning: the sample rate is 50 Hz, slower than the 100 Hz"),
+    ("time gap", column_edit(gap), "warning: a time gap over 5 sample periods (0.001 s), the largest 0.501 s at "
+                                   "line 202"),
     ("float32 time", column_edit(float32_time), "warning: the time stamps look like float32"),
 ]
 
@@ -188,7 +190,7 @@ def test_bad_logs_through_the_cli(clean, tmp_path: Path, capsys, make, expect: s
     log, r_clean = clean
     path = make(log, tmp_path)
     out = tmp_path / "out" / "r.csv"
-    status = main(["residual", str(path), "--out", str(out)])
+    status = main(["residual", str(path), "--robot", "lwr4", "--out", str(out)])
     err = capsys.readouterr().err
     assert "Traceback" not in err
     if expect.startswith("error: "):
@@ -215,7 +217,7 @@ def test_bad_logs_through_the_cli(clean, tmp_path: Path, capsys, make, expect: s
 def test_a_one_row_log_does_not_blame_tare(clean, tmp_path: Path, capsys) -> None:
     path = tmp_path / "one.csv"
     path.write_bytes(b"\n".join(lines(clean[0])[:2]))
-    assert main(["estimate", str(path), "--out", str(tmp_path / "o.csv")]) == 1
+    assert main(["estimate", str(path), "--robot", "lwr4", "--out", str(tmp_path / "o.csv")]) == 1
     err = capsys.readouterr().err
     assert "only 1 sample" in err and "tare" not in err and len(said(err)) == 1
 
@@ -426,7 +428,7 @@ def test_outputs_lose_nothing(clean, tmp_path: Path, act, message: str | None) -
 def test_cli_output_errors_are_one_line(clean, tmp_path: Path, capsys) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert main(["residual", str(clean[0]), "--out", str(blocker / "r.csv")]) == 1
+    assert main(["residual", str(clean[0]), "--robot", "lwr4", "--out", str(blocker / "r.csv")]) == 1
     err = capsys.readouterr().err
     assert len(said(err)) == 1 and f"cannot write {blocker}/r.csv" in err
     assert blocker.read_text() == "x"
@@ -443,7 +445,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
     depth = np.full((48, 64), 2.4)
     write_recording(folder, CAMERA, [0.0, 0.1, 0.2], np.zeros((3, 7)), [depth] * 3)
     out = folder.parent / "contacts.csv"
-    assert main(["localize", str(folder), "--out", str(out)]) == 0
+    assert main(["localize", str(folder), "--robot", "lwr4", "--out", str(out)]) == 0
     return folder, read_table(out)
 
 
@@ -560,7 +562,7 @@ def test_bad_recordings_through_the_cli(recording, tmp_path: Path, capsys, make,
     shutil.copytree(recording[0], folder)
     make(folder)
     out = tmp_path / "contacts.csv"
-    status = main(["localize", str(folder), "--out", str(out)])
+    status = main(["localize", str(folder), "--robot", "lwr4", "--out", str(out)])
     err = capsys.readouterr().err
     assert "Traceback" not in err
     if expect == "same":

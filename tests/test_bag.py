@@ -299,10 +299,10 @@ def test_the_cli_refuses_a_bag_output_that_holds_its_input(tmp_path: Path, csv_l
     write_table(logs / "run.csv", csv_log.columns())
     before = (logs / "run.csv").read_bytes()
     for out in (logs, tmp_path):
-        assert main(["residual", str(logs / "run.csv"), "--out", str(out)]) == 1
+        assert main(["residual", str(logs / "run.csv"), "--robot", "lwr4", "--out", str(out)]) == 1
         assert "holds the input" in capsys.readouterr().err
     assert [p.name for p in logs.iterdir()] == ["run.csv"] and (logs / "run.csv").read_bytes() == before
-    assert main(["residual", str(tmp_path / "none.csv"), "--out", str(tmp_path)]) == 1
+    assert main(["residual", str(tmp_path / "none.csv"), "--robot", "lwr4", "--out", str(tmp_path)]) == 1
     assert "holds the input" not in capsys.readouterr().err  # a missing input is held by no folder
 
 
@@ -401,7 +401,7 @@ def test_cli_reads_a_bag_as_it_reads_the_csv(tmp_path: Path, lwr4: RobotModel, c
     outs = {}
     for name, source in (("csv", csv_path), ("bag", tmp_path / "run")):
         outs[name] = tmp_path / f"{name}.csv"
-        assert main(["estimate", str(source), "--contact", point, "--out", str(outs[name])]) == 0
+        assert main(["estimate", str(source), "--robot", "lwr4", "--contact", point, "--out", str(outs[name])]) == 0
     a, b = read_table(outs["csv"], text=["kind"]), read_table(outs["bag"], text=["kind"])
     assert a.keys() == b.keys()
     for key in a:
@@ -409,7 +409,8 @@ def test_cli_reads_a_bag_as_it_reads_the_csv(tmp_path: Path, lwr4: RobotModel, c
             assert list(a[key]) == list(b[key])
         else:
             np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-9, equal_nan=True)
-    assert main(["estimate", str(tmp_path / "run"), "--contact", point, "--out", str(tmp_path / "result")]) == 0
+    assert main(["estimate", str(tmp_path / "run"), "--robot", "lwr4",
+                 "--contact", point, "--out", str(tmp_path / "result")]) == 0
     with AnyReader([tmp_path / "result"]) as reader:
         topics = {c.topic for c in reader.connections}
     assert {"/vfsensor/residual", "/vfsensor/contact_1/wrench", "/tf", "/robot_description"} <= topics

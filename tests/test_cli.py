@@ -34,7 +34,7 @@ def test_simulate_then_residual_recovers_the_true_torque(log: Path, tmp_path: Pa
 
 def test_residual_from_positions_only(log: Path, tmp_path: Path) -> None:
     out = tmp_path / "r.csv"
-    assert main(["residual", str(log), "--no-dq", "--gain", "50", "--out", str(out)]) == 0
+    assert main(["residual", str(log), "--robot", "lwr4", "--no-dq", "--gain", "50", "--out", str(out)]) == 0
     assert np.isfinite(read_table(out)["r4"]).all()
 
 
@@ -65,7 +65,7 @@ def time_back(cols: dict) -> None:
 ])
 def test_bad_logs_get_one_clear_line(log: Path, tmp_path: Path, capsys, edit, message: str) -> None:
     bad = corrupt(log, tmp_path, edit)
-    assert main(["residual", str(bad), "--out", str(tmp_path / "o.csv")]) == 1
+    assert main(["residual", str(bad), "--robot", "lwr4", "--out", str(tmp_path / "o.csv")]) == 1
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
@@ -81,16 +81,16 @@ def test_wrong_joint_count_unknown_robot_and_malformed_urdf(log: Path, tmp_path:
     assert main(["residual", str(log), "--robot", str(urdf), "--out", out]) == 1
     err = capsys.readouterr().err
     assert "cannot load URDF" in err and len(err.strip().splitlines()) == 1
-    assert main(["residual", str(tmp_path / "none.csv"), "--out", out]) == 1
+    assert main(["residual", str(tmp_path / "none.csv"), "--robot", "lwr4", "--out", out]) == 1
     assert "cannot read" in capsys.readouterr().err
     assert main(["simulate", "nowhere", "--out", out]) == 1
     assert "valid scenarios are" in capsys.readouterr().err
-    assert main(["residual", str(log), "--gain", "fast", "--out", out]) == 1
+    assert main(["residual", str(log), "--robot", "lwr4", "--gain", "fast", "--out", out]) == 1
     assert "--gain must be numbers" in capsys.readouterr().err
 
 
 def test_installed_command_exits_non_zero_without_traceback(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "vfsensor", "residual", str(tmp_path / "x.csv"),
+    proc = subprocess.run([sys.executable, "-m", "vfsensor", "residual", str(tmp_path / "x.csv"), "--robot", "lwr4",
                            "--out", str(tmp_path / "o.csv")], capture_output=True, text=True, check=False)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr and "cannot read" in proc.stderr
 
@@ -111,9 +111,9 @@ def test_simulate_writes_a_recording_that_localize_reads(tmp_path: Path) -> None
 
 @pytest.mark.parametrize(("argv", "said"), [
     (["residual", "log.csv"], "required: --out"),
-    (["estimate", "log.csv", "--out", "x.csv", "--method", "foo"], "invalid choice: 'foo'"),
+    (["estimate", "log.csv", "--robot", "lwr4", "--out", "x.csv", "--method", "foo"], "invalid choice: 'foo'"),
     (["frobnicate"], "invalid choice: 'frobnicate'"),
-    (["estimate", "log.csv", "--out", "x.csv", "--contact", "-1:0,0,0"], "--option=VALUE"),
+    (["estimate", "log.csv", "--robot", "lwr4", "--out", "x.csv", "--contact", "-1:0,0,0"], "--option=VALUE"),
 ])
 def test_usage_errors_get_one_line_and_status_2(argv: list[str], said: str, capsys) -> None:
     with pytest.raises(SystemExit) as stop:
@@ -141,12 +141,12 @@ def test_bad_options_get_one_line(argv: list[str], tmp_path: Path, capsys) -> No
 
 @pytest.mark.parametrize("option", [["--viscous", "nan"], ["--coulomb", "-1"], ["--gain", "1,2"]])
 def test_bad_observer_options(log: Path, tmp_path: Path, capsys, option: list[str]) -> None:
-    assert main(["residual", str(log), *option, "--out", str(tmp_path / "o.csv")]) == 1
+    assert main(["residual", str(log), "--robot", "lwr4", *option, "--out", str(tmp_path / "o.csv")]) == 1
     assert "takes 1 or 7 finite values >" in capsys.readouterr().err
 
 
 def test_a_zero_gain_is_refused_as_the_option(log: Path, tmp_path: Path, capsys) -> None:
-    assert main(["residual", str(log), "--gain", "0", "--out", str(tmp_path / "o.csv")]) == 1
+    assert main(["residual", str(log), "--robot", "lwr4", "--gain", "0", "--out", str(tmp_path / "o.csv")]) == 1
     assert "--gain takes 1 or 7 finite values > 0" in capsys.readouterr().err
 
 
@@ -154,7 +154,7 @@ def test_a_zero_gain_is_refused_as_the_option(log: Path, tmp_path: Path, capsys)
                                                ("100", "the tare window ends at 100.0 s but the log lasts")])
 def test_bad_tare(log: Path, tmp_path: Path, capsys, tare: str, message: str) -> None:
     out = tmp_path / "o.csv"
-    assert main(["estimate", str(log), "--tare", tare, "--out", str(out)]) == 1
+    assert main(["estimate", str(log), "--robot", "lwr4", "--tare", tare, "--out", str(out)]) == 1
     assert message in capsys.readouterr().err
     assert not out.exists()
 
@@ -179,7 +179,8 @@ def test_help_imports_nothing_heavy() -> None:
 def test_residual_imports_only_what_it_uses(log: Path, tmp_path: Path) -> None:
     """A CSV log to a CSV residual: no simulator, plotting, bag, Parquet or progress bar
     (stderr is not a terminal) library, nor the package metadata."""
-    assert loaded(["residual", str(log), "--out", str(tmp_path / "r.csv")], ("numpy", *NEVER)) == ["numpy"]
+    assert loaded(["residual", str(log), "--robot", "lwr4",
+                   "--out", str(tmp_path / "r.csv")], ("numpy", *NEVER)) == ["numpy"]
 
 
 def test_version_is_read_on_demand() -> None:
@@ -189,34 +190,73 @@ def test_version_is_read_on_demand() -> None:
 
 
 def test_config_without_a_file_name_is_one_line(tmp_path: Path, capsys) -> None:
-    assert main(["residual", str(tmp_path / "x.csv"), "--out", str(tmp_path / "o.csv"), "--config"]) == 1
+    assert main(["residual", str(tmp_path / "x.csv"), "--robot", "lwr4",
+                 "--out", str(tmp_path / "o.csv"), "--config"]) == 1
     assert "--config needs a file name" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(tmp_path: Path) -> None:
-    """SIGTERM (a supervisor stopping the job) unwinds as Ctrl-C does: one line, the previous
-    output as it was and no temporary file beside it; exit status 143 (128 + SIGTERM), as the
-    shell reports a terminated job, not Ctrl-C's 130."""
-    import signal
-    import time
-
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """100 s of a moving LWR at 1 kHz: a run that lasts long enough to be stopped."""
     from vfsensor.benchmark import motion
     from vfsensor.model import RobotModel
 
     robot = RobotModel("lwr4")
     t, q, dq, tau = motion(robot, 100_000)
-    write_table(tmp_path / "long.csv", {"t": t} | {f"{name}{j + 1}": x[:, j] for name, x in
-                                                    (("q", q), ("dq", dq), ("tau", tau)) for j in range(7)})
-    (tmp_path / "prev.csv").write_text("previous\n")
-    run = subprocess.Popen([sys.executable, "-m", "vfsensor", "estimate", str(tmp_path / "long.csv"),
-                            "--localize", "residual", "--out", str(tmp_path / "prev.csv")],
-                           stderr=subprocess.PIPE, text=True)
+    path = tmp_path_factory.mktemp("long") / "long.csv"
+    write_table(path, {"t": t} | {f"{name}{j + 1}": x[:, j] for name, x in
+                                  (("q", q), ("dq", dq), ("tau", tau)) for j in range(7)})
+    return path
+
+
+def _start_writing(log: Path, out: Path) -> subprocess.Popen[str]:
+    """``vfsensor estimate`` of ``log`` into ``out``, returned once its temporary output exists."""
+    import time
+
+    run = subprocess.Popen([sys.executable, "-m", "vfsensor", "estimate", str(log), "--robot", "lwr4",
+                            "--localize", "residual", "--out", str(out)], stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not list(tmp_path.glob(".prev.csv.*")) and run.poll() is None and time.monotonic() < deadline:
+    while not list(out.parent.glob(f".{out.name}.*")) and run.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)  # until the output is being written
-    run.send_signal(signal.SIGTERM)
+    return run
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGQUIT"])
+def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(long_log: Path, tmp_path: Path,
+                                                                       name: str) -> None:
+    """SIGTERM (a supervisor stopping the job), SIGHUP (the terminal closed) and SIGQUIT
+    (Ctrl-\\) unwind as Ctrl-C does: one line, the previous output as it was and no temporary
+    file beside it; exit status 128 + the signal, as the shell reports a terminated job."""
+    import signal
+
+    signum = getattr(signal, name)
+    (tmp_path / "prev.csv").write_text("previous\n")
+    run = _start_writing(long_log, tmp_path / "prev.csv")
+    run.send_signal(signum)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 143 and err.strip().splitlines() == ["vfsensor estimate: terminated"]
+    assert run.returncode == 128 + signum and err.strip().splitlines() == [f"vfsensor estimate: terminated ({name})"]
     assert (tmp_path / "prev.csv").read_text() == "previous\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv", "prev.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prev.csv"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("out", ["r.csv", "bag"])
+def test_the_next_run_removes_what_a_killed_run_left(long_log: Path, tmp_path: Path, out: str) -> None:
+    """SIGKILL leaves the temporary output (nothing runs): the next run to the same output
+    removes it, says so in one warning, and writes its own."""
+    import signal
+
+    (tmp_path / "keep.csv").write_text("x\n")  # another file beside it stays
+    run = _start_writing(long_log, tmp_path / out)
+    run.send_signal(signal.SIGKILL)
+    run.communicate(timeout=60)
+    left = [p.name for p in tmp_path.glob(f".{out}.*")]
+    assert len(left) == 1, left
+    short = tmp_path / "short.csv"
+    assert main(["simulate", "push-link4", "--duration", "0.3", "--out", str(short)]) == 0
+    done = subprocess.run([sys.executable, "-m", "vfsensor", "residual", str(short), "--robot", "lwr4",
+                           "--out", str(tmp_path / out)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert f"warning: removed 1 temporary output(s) of killed runs beside {tmp_path / out}: {left[0]}" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["keep.csv", "short.csv", out])

@@ -72,7 +72,7 @@ def test_estimate_columns_and_force(log: Path, tmp_path: Path) -> None:
 
 def test_estimate_without_contacts_detects_only(log: Path, tmp_path: Path) -> None:
     out = tmp_path / "det.csv"
-    assert main(["estimate", str(log), "--out", str(out), "--tare", "0.2", "--no-dq"]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4", "--out", str(out), "--tare", "0.2", "--no-dq"]) == 0
     header, cols = read_rows(out)
     assert header == ["t"] + [f"r{j}" for j in range(1, 8)] + ["valid", "contact", "link", "kind"]
     assert numbers(cols["contact"])[-1] == 1
@@ -81,7 +81,7 @@ def test_estimate_without_contacts_detects_only(log: Path, tmp_path: Path) -> No
 def test_estimate_full_wrench_and_two_contacts(log: Path, tmp_path: Path) -> None:
     out = tmp_path / "two.csv"
     other = RobotModel("lwr4").update(PAPER_Q, np.zeros(7)).positions[7] + [0.0, 0.0, 0.05]
-    assert main(["estimate", str(log), "--contact", contact_arg(4, PUSH_POINT), "--contact",
+    assert main(["estimate", str(log), "--robot", "lwr4", "--contact", contact_arg(4, PUSH_POINT), "--contact",
                  contact_arg(7, other), "--full-wrench", "--out", str(out)]) == 0
     header, cols = read_rows(out)
     for k in (1, 2):
@@ -94,15 +94,16 @@ def test_estimate_full_wrench_and_two_contacts(log: Path, tmp_path: Path) -> Non
                                      "4:1,2,nan"])
 def test_bad_contact_is_one_line_error(log: Path, tmp_path: Path, contact: str,
                                        capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["estimate", str(log), "--contact", contact, "--out", str(tmp_path / "x.csv")]) == 1
+    assert main(["estimate", str(log), "--robot", "lwr4", "--contact", contact, "--out", str(tmp_path / "x.csv")]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("vfsensor estimate: error:") and "\n" not in err
 
 
 def test_bad_residual_std_and_missing_log(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["estimate", str(log), "--residual-std", "-1", "--out", str(tmp_path / "x.csv")]) == 1
+    assert main(["estimate", str(log), "--robot", "lwr4",
+                 "--residual-std", "-1", "--out", str(tmp_path / "x.csv")]) == 1
     assert "--residual-std" in capsys.readouterr().err
-    assert main(["estimate", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "x.csv")]) == 1
+    assert main(["estimate", str(tmp_path / "missing.csv"), "--robot", "lwr4", "--out", str(tmp_path / "x.csv")]) == 1
     err = capsys.readouterr().err.strip()
     assert err.startswith("vfsensor estimate: error:") and "\n" not in err
     assert main(["estimate", str(log), "--robot", "planar3r", "--out", str(tmp_path / "x.csv")]) == 1
@@ -134,7 +135,7 @@ def test_tare_removes_the_model_bias_from_the_forces_too(tmp_path: Path) -> None
     errors = {}
     for tare in ("0", "0.4"):
         out = tmp_path / f"est{tare}.csv"
-        assert main(["estimate", str(log), "--contact", contact_arg(4, PUSH_POINT), "--tare", tare,
+        assert main(["estimate", str(log), "--robot", "lwr4", "--contact", contact_arg(4, PUSH_POINT), "--tare", tare,
                      "--gain", "100", "--out", str(out)]) == 0
         _, cols = read_rows(out)
         settled = numbers(cols["t"]) > 0.8
@@ -147,17 +148,18 @@ def test_tare_removes_the_model_bias_from_the_forces_too(tmp_path: Path) -> None
 def test_suspect_contact_point_and_tare_window_are_warned(log: Path, tmp_path: Path,
                                                            capsys: pytest.CaptureFixture[str]) -> None:
     far = PUSH_POINT + np.array([0.0, 0.0, 0.15])  # 15 cm above link 4's surface
-    assert main(["estimate", str(log), "--contact", contact_arg(4, far), "--out", str(tmp_path / "a.csv")]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4",
+                 "--contact", contact_arg(4, far), "--out", str(tmp_path / "a.csv")]) == 0
     err = capsys.readouterr().err
     assert "warning: contact point" in err and "outside the surface of link 4" in err
-    assert main(["estimate", str(log), "--contact", contact_arg(4, PUSH_POINT), "--out",
+    assert main(["estimate", str(log), "--robot", "lwr4", "--contact", contact_arg(4, PUSH_POINT), "--out",
                  str(tmp_path / "b.csv")]) == 0
     assert "warning" not in capsys.readouterr().err
     # the push starts at 0.3 s: a 0.5 s tare window holds it
-    assert main(["estimate", str(log), "--tare", "0.5", "--out", str(tmp_path / "c.csv")]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4", "--tare", "0.5", "--out", str(tmp_path / "c.csv")]) == 0
     err = capsys.readouterr().err
     assert "warning: the residual's level changes by" in err and "not at rest" in err
-    assert main(["estimate", str(log), "--tare", "0.25", "--out", str(tmp_path / "d.csv")]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4", "--tare", "0.25", "--out", str(tmp_path / "d.csv")]) == 0
     assert "warning" not in capsys.readouterr().err
 
 
@@ -166,7 +168,7 @@ def test_a_tare_window_on_a_moving_arm_is_warned(tmp_path: Path, capsys: pytest.
 
     moving = tmp_path / "moving.csv"
     write_table(moving, free_motion(0.5).columns())  # exact model: the residual stays level
-    assert main(["estimate", str(moving), "--tare", "0.3", "--out", str(tmp_path / "e.csv")]) == 0
+    assert main(["estimate", str(moving), "--robot", "lwr4", "--tare", "0.3", "--out", str(tmp_path / "e.csv")]) == 0
     err = capsys.readouterr().err
     assert "warning: joint" in err and "moved by" in err and "not at rest" in err
 
@@ -175,7 +177,7 @@ def test_localize_residual_writes_points_and_spreads(log: Path, tmp_path: Path) 
     """Without --contact, ``--localize residual`` reports where the contact is, with the
     radius of the points that explain the residual as well; the truth lies within it."""
     out = tmp_path / "located.csv"
-    assert main(["estimate", str(log), "--localize", "residual", "--out", str(out)]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4", "--localize", "residual", "--out", str(out)]) == 0
     header, cols = read_rows(out)
     for name in ("c1_link", "c1_x", "c1_y", "c1_z", "c1_spread", "c1_source", "f1_x", "f1_y", "f1_z"):
         assert name in header
@@ -189,8 +191,8 @@ def test_localize_residual_writes_points_and_spreads(log: Path, tmp_path: Path) 
     # the push point moves with link 4 only through the small tracking error of the held arm
     error = np.linalg.norm(point - PUSH_POINT, axis=1)
     assert np.all(error <= np.maximum(spread, 0.01) + 0.002)
-    assert main(["estimate", str(log), "--localize", "residual", "--contact", contact_arg(4, PUSH_POINT),
-                 "--out", str(tmp_path / "x.csv")]) == 1
+    assert main(["estimate", str(log), "--robot", "lwr4", "--localize", "residual",
+                 "--contact", contact_arg(4, PUSH_POINT), "--out", str(tmp_path / "x.csv")]) == 1
 
 
 def test_a_parquet_result_keeps_numeric_link_and_rank_columns_whatever_its_first_chunk(log: Path,

@@ -25,15 +25,16 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_options_come_from_the_file_and_the_command_line_wins(log: Path, tmp_path: Path) -> None:
     config = tmp_path / "run.toml"
-    config.write_text('gain = "200"\nno-dq = true\n[estimate]\ncontact = ["4:0.0,0.0,0.5"]\n'
+    config.write_text('robot = "LWR4"\ngain = "200"\nno-dq = true\n[estimate]\ncontact = ["4:0.0,0.0,0.5"]\n'
                       'residual-std = "0.05"\n')
     a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
     assert main(["--config", str(config), "estimate", str(log), "--out", str(a)]) == 0
-    assert main(["estimate", str(log), "--gain", "200", "--no-dq", "--contact", "4:0.0,0.0,0.5",
+    assert main(["estimate", str(log), "--robot", "lwr4", "--gain", "200", "--no-dq", "--contact", "4:0.0,0.0,0.5",
                  "--residual-std", "0.05", "--out", str(b)]) == 0
     assert "f1_x_std" in a.read_text().splitlines()[0]
     assert a.read_bytes() == b.read_bytes()
-    assert main(["estimate", str(log), "--config", str(config), "--gain", "20", "--out", str(c)]) == 0
+    assert main(["estimate", str(log), "--robot", "lwr4",
+                 "--config", str(config), "--gain", "20", "--out", str(c)]) == 0
     assert c.read_bytes() != a.read_bytes()  # --gain on the command line wins
 
 
@@ -68,5 +69,5 @@ def test_print_defaults_is_a_complete_valid_file(capsys: pytest.CaptureFixture[s
     data = tomllib.loads("[residual]\n" + body)
     assert "gain" in data["residual"]
     config = tmp_path / "defaults.toml"
-    config.write_text("[residual]\n" + body)
+    config.write_text('robot = "lwr4"\n[residual]\n' + body)  # the one option without a default
     assert main(["--config", str(config), "residual", str(log), "--out", str(tmp_path / "r.csv")]) == 0

@@ -27,7 +27,7 @@ def test_estimate_with_a_recording_or_a_hand_track(recording: Path, tmp_path: Pa
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out.csv"
     seeing = ["--recording", str(recording)] if source == "camera" else ["--hands", str(recording / "hands.csv")]
-    main(["estimate", str(recording / "joints.csv"), *seeing, "--gain", "100", "--out", str(out)])
+    main(["estimate", str(recording / "joints.csv"), "--robot", "lwr4", *seeing, "--gain", "100", "--out", str(out)])
     assert "contact(s) detected" in capsys.readouterr().out
     res = read_table(out, text=["kind", "c1_source", "c2_source"])
     truth = read_table(recording / "truth.csv")

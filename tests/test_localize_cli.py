@@ -59,7 +59,7 @@ def test_localize_cli(recording: Path, tmp_path: Path, capsys) -> None:
     assert np.nanmedian(err[truth["h1_contact"] > 0]) < 0.01
     # and from the depth alone
     out2 = tmp_path / "depth.csv"
-    assert main(["localize", str(recording), "--out", str(out2)]) == 0
+    assert main(["localize", str(recording), "--robot", "lwr4", "--out", str(out2)]) == 0
     assert np.mean(read_table(out2)["n_contacts"][both] == 2) > 0.8
 
 
@@ -108,7 +108,7 @@ def test_malformed_recordings(recording: Path, tmp_path: Path, case: str) -> Non
     with pytest.raises(LogFormatError):
         r = read_recording(rec, 7)
         r.depth(0)
-    assert main(["localize", str(rec), "--out", str(tmp_path / "o.csv")]) == 1
+    assert main(["localize", str(rec), "--robot", "lwr4", "--out", str(tmp_path / "o.csv")]) == 1
 
 
 def test_wrong_joint_count(recording: Path) -> None:

@@ -96,7 +96,7 @@ def test_a_gap_across_chunks_warns_once(lwr4: RobotModel, tmp_path: Path) -> Non
         warnings.simplefilter("always")
         list(iter_log(path, lwr4, chunk_size=1000))
     gaps = [str(w.message) for w in caught if "time gap" in str(w.message)]
-    assert len(gaps) == 1 and "row 1001" in gaps[0] and "0.501 s" in gaps[0]
+    assert len(gaps) == 1 and "2 time gaps" in gaps[0] and "0.501 s at row 1001" in gaps[0], gaps
 
 
 def test_joints_by_name_in_any_order_equal_the_numbered_log(lwr4: RobotModel, tmp_path: Path) -> None:
@@ -204,7 +204,7 @@ def test_float32_time_stamps_and_slow_logs_warn(lwr4: RobotModel, tmp_path: Path
     slow = motion(lwr4, 100, rate=50.0)
     write_table(tmp_path / "slow.parquet", slow)
     said = quiet_read(tmp_path / "slow.parquet", lwr4)[1]
-    assert len(said) == 1 and "50 Hz, under 100 Hz" in said[0]
+    assert len(said) == 1 and "the sample rate is 50 Hz, slower than the 100 Hz" in said[0]
 
 
 def test_velocities_far_beyond_the_urdf_limits_warn(lwr4: RobotModel, tmp_path: Path) -> None:
@@ -303,7 +303,8 @@ def test_estimate_results_read_the_same_from_csv_and_parquet(tmp_path: Path) -> 
     assert main(["simulate", "push-link4", "--duration", "1.5", "--out", str(log)]) == 0
     for suffix in ("csv", "parquet"):
         out = tmp_path / f"e.{suffix}"
-        assert main(["estimate", str(log), "--contact", "4:-0.54,-0.14,0.33", "--out", str(out)]) == 0
+        assert main(["estimate", str(log), "--robot", "lwr4",
+                     "--contact", "4:-0.54,-0.14,0.33", "--out", str(out)]) == 0
     a, b = (read_table(tmp_path / f"e.{s}", text=["kind"]) for s in ("csv", "parquet"))
     assert list(a) == list(b) and "kind" in a and a["contact"].max() == 1
     for k in a:

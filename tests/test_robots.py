@@ -67,12 +67,13 @@ def test_locked_gripper_is_part_of_the_last_link(panda: RobotModel, caplog) -> N
     state = panda.update(np.zeros(7), np.zeros(7))
     with pytest.raises(UnknownLinkError, match=r"fixed to link 7 \(panda_link7\)"):
         state.to_world("panda_hand", [0.0, 0.0, 0.1])  # hand-frame coordinates are not link 7's
-    with caplog.at_level(logging.WARNING, logger="vfsensor"):
+    with caplog.at_level(logging.INFO, logger="vfsensor"):
         opened = RobotModel("panda", lock={"panda_finger_joint1": 0.04})
     assert opened.locked["panda_finger_joint1"] == 0.04
-    said = [r.message for r in caplog.records]
-    assert "vfsensor: panda: locked panda_finger_joint1=0.04 (as asked)" in said
-    assert "vfsensor: panda: locked panda_finger_joint2=0 (not joints of the arm)" in said
+    said = {r.message: r.levelno for r in caplog.records}
+    assert said["vfsensor: panda: locked panda_finger_joint1=0.04 (as asked)"] == logging.WARNING
+    # the automatic lock is a note (shown with --verbose), not a warning on every load
+    assert said["vfsensor: panda: locked panda_finger_joint2=0 (not joints of the arm)"] == logging.INFO
     with pytest.raises(InputError, match=r"cannot lock finger.*movable joints of panda\.urdf are panda_joint1"):
         RobotModel("panda", lock={"finger": 0.0})
     for value, said in ((np.nan, "finite and within its limits"), (0.5, r"within its limits \[0, 0\.04\]"),

@@ -239,7 +239,8 @@ def offline_figures(minutes: float = 10.0) -> dict[str, Any]:
         for command, extra in (("residual", []), ("estimate", ["--contact", contact])):
             result = Path(folder) / f"{command}.csv"
             t0 = time.perf_counter()
-            done = subprocess.run([sys.executable, "-c", _PEAK, command, str(log), "--out", str(result), *extra],
+            done = subprocess.run([sys.executable, "-c", _PEAK, command, str(log), "--robot", "lwr4", "--out",
+                                   str(result), *extra],
                                   capture_output=True, text=True)
             elapsed = time.perf_counter() - t0
             if done.returncode != 0:

@@ -118,11 +118,14 @@ class RobotModel:
         self.pin, self.geometry_model = (pin.buildReducedModel(full, geometry, ids, reference) if ids
                                          else (full, geometry))
         asked = dict(lock or {})
-        for what, names in (("as asked", [k for k in self.locked if k in asked]),
-                            ("not joints of the arm", [k for k in self.locked if k not in asked])):
+        # the joints off the arm (a gripper's fingers) are locked on every load: a note, not a
+        # warning (the command line shows it with --verbose; 'vfsensor robots' lists them)
+        for what, names, level in (("as asked", [k for k in self.locked if k in asked], logging.WARNING),
+                                   ("not joints of the arm", [k for k in self.locked if k not in asked],
+                                    logging.INFO)):
             if names:
-                log.warning("vfsensor: %s: locked %s (%s)", self.name,
-                            ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
+                log.log(level, "vfsensor: %s: locked %s (%s)", self.name,
+                        ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
         self.n: int = self.pin.nq
         self.joint_names = [self.pin.names[j] for j in range(1, self.n + 1)]
         self.link_names = [self._body_frame_name(j) for j in range(self.n + 1)]

@@ -58,12 +58,20 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(command or "config", str(exc))
     args = parser.parse_args(tokens)
     args.parser = parser
+    args.config_file = config  # an input too: no output may replace it
+    if getattr(args, "verbose", False):  # the model's notes (INFO), which are otherwise not shown
+        import logging
+
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logging.getLogger("vfsensor").addHandler(handler)
+        logging.getLogger("vfsensor").setLevel(logging.INFO)
 
     default_show = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
         if issubclass(category, VfsensorWarning):  # one line, like the errors, above any progress bar
-            line = f"vfsensor {args.command}: warning: {message}"
+            line = f"vfsensor {args.command}: warning: {one_line(str(message))}"
             tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
             if tqdm is not None:
                 tqdm.tqdm.write(line, file=sys.stderr)
@@ -72,52 +80,89 @@ def main(argv: list[str] | None = None) -> int:
         else:
             default_show(message, category, *rest, **kw)
 
+    previous: dict[int, Any] = {}
     try:  # a termination unwinds as an interrupt does: no temporary output is left behind
-        previous, installed = signal.signal(signal.SIGTERM, _terminate), True
+        for signum in TERMINATING:
+            previous[signum] = signal.signal(signum, _terminate)
     except ValueError:  # (not the main thread: signals are not ours to set)
-        previous, installed = None, False
+        pass
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", VfsensorWarning)  # the readers warn once per kind and file
             warnings.showwarning = show
             args.run(args)
     except VfsensorError as exc:
-        return _fail(args.command, str(exc))
+        return _fail(args.command, str(exc), exc)
     except BrokenPipeError:  # the reader went away (``| head``): nothing more to say
         sys.stderr.close()
         return 0
     except OSError as exc:
-        return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "))
+        return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), exc)
     except KeyboardInterrupt as exc:  # the shell's statuses: 128 + the signal's number
-        terminated = isinstance(exc, _Terminated)
-        print(f"vfsensor {args.command}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
-        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
+        signum = exc.signum if isinstance(exc, _Terminated) else signal.SIGINT
+        _release(exc)
+        what = "interrupted" if signum == signal.SIGINT else f"terminated ({signal.Signals(signum).name})"
+        print(f"vfsensor {args.command}: {what}", file=sys.stderr)
+        return 128 + signum
     except Exception as exc:
         mujoco = sys.modules.get("mujoco")  # rendering without an OpenGL backend, say
         if mujoco is None or not isinstance(exc, mujoco.FatalError):
             raise
         return _fail(args.command, f"MuJoCo: {exc} (headless rendering needs Mesa's EGL: 'make system' installs "
-                                   f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)")
+                                   f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)", exc)
     finally:
-        if installed:  # (None: a handler set outside Python, which cannot be put back; the default then)
-            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+        for signum, handler in previous.items():  # (None: set outside Python, cannot be put back: the default)
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
     return 0
 
 
+# Signals that end a run as SIGTERM does: a supervisor stopping the job, a closed terminal
+# (SIGHUP), Ctrl-\ (SIGQUIT, whose default core dump would leave the temporary output behind).
+TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGQUIT") if hasattr(signal, name))
+
+
 class _Terminated(KeyboardInterrupt):
-    """SIGTERM (a supervisor stopping the job), unwound as Ctrl-C is."""
+    """A terminating signal (``signum``), unwound as Ctrl-C is."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _terminate(signum: int, frame: Any) -> None:
-    raise _Terminated
+    raise _Terminated(signum)
 
 
-def _fail(command: str, message: str) -> int:
-    """Print one error line (after clearing any progress bar left on the terminal)."""
+def one_line(message: str) -> str:
+    """``message`` on one line: the context other libraries put on further lines (YAML's
+    marks, xacro's include stack) joined to it."""
+    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    return " | ".join(lines) if lines else message.strip()
+
+
+def _release(exc: BaseException) -> None:
+    """Finish the readers and writers the failed run left open (the frames of ``exc``'s
+    traceback hold their generators) while the interpreter is whole: a native reader thread
+    (PyArrow's) still running when the process exits aborts it (SIGABRT, "terminate called
+    without an active exception")."""
+    import gc
+
+    exc.__traceback__ = None
+    for linked in (exc.__cause__, exc.__context__):
+        if linked is not None:
+            linked.__traceback__ = None
+    gc.collect()
+
+
+def _fail(command: str, message: str, exc: BaseException | None = None) -> int:
+    """Print one error line (after clearing any progress bar left on the terminal) and
+    release what the failed run held (see ``_release``)."""
+    if exc is not None:
+        _release(exc)
     tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
     for bar in list(getattr(tqdm.tqdm, "_instances", []) if tqdm is not None else []):
         bar.close()
-    print(f"vfsensor {command}: error: {message}", file=sys.stderr)
+    print(f"vfsensor {command}: error: {one_line(message)}", file=sys.stderr)
     return 1
 
 

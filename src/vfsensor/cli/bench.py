@@ -25,6 +25,10 @@ def run(args: argparse.Namespace) -> None:
     import json
 
     from vfsensor.benchmark import format_figures, run_benchmark
+    from vfsensor.cli.common import check_json
+
+    if args.json is not None:  # before the minutes of work, not after
+        check_json(args.json)
 
     fig = run_benchmark(frames=args.frames, ticks=args.ticks, offline_minutes=args.offline_minutes, progress=True)
     print(format_figures(fig))

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Any
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
-from vfsensor.errors import InputError
+from vfsensor.errors import InputError, OutputError
 from vfsensor.robots.source import RobotSource
 
 if TYPE_CHECKING:  # the parser imports nothing heavy: the commands import what they run
@@ -18,7 +20,7 @@ if TYPE_CHECKING:  # the parser imports nothing heavy: the commands import what 
 
 class _RobotOption(argparse.Action):
     """Stores its option and keeps ``args.robot`` a RobotSource carrying every robot option,
-    whatever their order on the command line."""
+    whatever their order on the command line (None while no robot is named)."""
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
                  option_string: str | None = None) -> None:
@@ -32,14 +34,19 @@ class _RobotOption(argparse.Action):
             lock = dict(parse_lock(text) for text in namespace.lock)
         except InputError as exc:
             raise argparse.ArgumentError(self, str(exc)) from None
-        namespace.robot = RobotSource(namespace.robot_name, namespace.payload, namespace.package_dir, lock or None)
+        name = namespace.robot_name
+        namespace.robot = None if name is None else RobotSource(name, namespace.payload, namespace.package_dir,
+                                                                 lock or None)
 
 
-def add_robot(parser: argparse.ArgumentParser) -> None:
-    """``--robot`` (a robot name or a URDF path), ``--package-dir``, ``--lock``, ``--payload``."""
-    parser.add_argument("--robot", default=RobotSource("lwr4"), action=_RobotOption,
-                        help="robot name (lwr4, planar3r; with example-robot-data: panda, ur5, ur10, xarm7, kinova; "
-                             "see 'vfsensor robots') or path to a URDF or xacro file (default: lwr4)")
+def add_robot(parser: argparse.ArgumentParser, default: str | None = None) -> None:
+    """``--robot`` (a robot name or a URDF path), ``--package-dir``, ``--lock``, ``--payload``,
+    ``--verbose``. Without a ``default`` the robot must be named: a log read with another
+    robot's model gives plausible, wrong forces."""
+    names = "lwr4, planar3r; with example-robot-data: panda, ur5, ur10, xarm7, kinova; see 'vfsensor robots'"
+    parser.add_argument("--robot", default=None if default is None else RobotSource(default), action=_RobotOption,
+                        help=f"robot name ({names}; any case) or path to a URDF or xacro file"
+                             + (f" (default: {default})" if default else " (required)"))
     parser.add_argument("--package-dir", default=[], action=_RobotOption, metavar="DIR",
                         help="folder holding the packages of package:// mesh URIs (repeatable; also searched: "
                              "ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and the folders above the URDF)")
@@ -49,7 +56,9 @@ def add_robot(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--payload", default=None, action=_RobotOption, metavar="MASS[:X,Y,Z[:IXX,IYY,IZZ]]",
                         help="known load on the last link: mass [kg], centre of mass [m] in the last link's "
                              "frame, principal inertia about it [kg m^2]")
-    parser.set_defaults(robot_name="lwr4")
+    parser.add_argument("--verbose", action="store_true",
+                        help="also print the model's notes (the joints locked because they are off the arm)")
+    parser.set_defaults(robot_name=default)
 
 
 def parse_lock(text: str) -> tuple[str, float]:
@@ -86,9 +95,13 @@ def parse_payload(text: str) -> tuple[Any, ...]:
 
 
 def load_robot(args: argparse.Namespace) -> RobotModel:
-    """The robot the options describe."""
+    """The robot the options describe; InputError listing the choices when none is named."""
     from vfsensor.model import RobotModel
+    from vfsensor.robots import choices
 
+    if args.robot is None:
+        raise InputError(f"--robot is required: a robot name ({choices()}; see 'vfsensor robots'), the path of "
+                         "a URDF or xacro file, or robot = ... in the --config file")
     return RobotModel.load(args.robot)
 
 
@@ -140,12 +153,93 @@ def make_sensor(args: argparse.Namespace, robot: RobotModel, **options: Any) -> 
     return VirtualForceSensor(robot, gain=gain, friction=friction, **options)
 
 
+TABLES = (".csv", ".parquet", ".pq")
+OUT_FORMATS = ("a .csv or .parquet table, or a ROS 2 bag: a folder name without a suffix (or ending in /), "
+               "which will hold metadata.yaml and the .mcap file")
+
+
+def output_kind(text: str, option: str = "--out", bag: bool = True) -> Literal["table", "bag"]:
+    """What an output path names: a table by its suffix, or (if ``bag``) a ROS 2 bag folder,
+    named without a suffix or with a trailing slash. InputError for anything else (a typo
+    such as ``x.txt`` would otherwise become a bag folder), for an empty path, and for
+    ``.mcap`` (the bag is a folder; its .mcap file is inside). Checks the path can be written."""
+    formats = OUT_FORMATS if bag else "a .csv or .parquet table"
+    if not text.strip():
+        raise InputError(f"{option} is empty: give {formats}")
+    path = Path(text)
+    suffix = path.suffix.lower()
+    if suffix in TABLES:
+        kind: Literal["table", "bag"] = "table"
+        if path.is_dir():
+            raise OutputError(f"cannot write {text} ({option}): it is a folder; give a file name ending in {suffix}")
+    elif bag and (text.endswith(("/", os.sep)) or not suffix or path.is_dir()):
+        kind = "bag"
+        if path.exists() and not path.is_dir():
+            raise OutputError(f"cannot write the bag {text} ({option}): a file of that name exists (a bag is a folder)")
+    elif bag and suffix == ".mcap":
+        raise InputError(f"{option} {text}: a result bag is a folder holding metadata.yaml and its .mcap file: "
+                         f"give the folder's name, e.g. {option} {text[:-len(suffix)]}")
+    else:
+        raise InputError(f"{option} {text}: unknown output format {suffix!r}: give {formats}")
+    check_writable(path, option)
+    return kind
+
+
+def check_writable(path: str | Path, option: str) -> None:
+    """OutputError, before any work, if ``path`` cannot be created: a file where its folder
+    should be, or a folder without write permission."""
+    path = Path(path)
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"cannot write {path} ({option}): {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write {path} ({option}): permission denied in {folder}")
+
+
+def check_json(text: str, option: str = "--json") -> None:
+    """OutputError (InputError for an empty name) unless a JSON file can be written at ``text``."""
+    if not text.strip():
+        raise InputError(f"{option} is empty: give a file name, e.g. results.json")
+    if Path(text).is_dir():
+        raise OutputError(f"cannot write {text} ({option}): it is a folder")
+    check_writable(text, option)
+
+
+def inputs(args: argparse.Namespace) -> list[str]:
+    """Every file and folder the command reads, whichever option names it: no output may
+    replace one, lie inside an input folder, or be a folder that holds one."""
+    found = [getattr(args, name, None) for name in ("log", "recording", "hands", "calibration", "config_file")]
+    robot = getattr(args, "robot", None)
+    if robot is not None and Path(robot).is_file():  # a URDF path, not a robot's name
+        found.append(str(robot))
+    return [str(f) for f in found if f]
+
+
+def prepare_output(args: argparse.Namespace, option: str = "out", bag: bool = True) -> Literal["table", "bag"]:
+    """Check ``args.<option>`` before the work starts (its format, that it can be written,
+    that it is no input) and remove the temporary outputs killed runs left for it."""
+    from vfsensor.io.table import refuse_overwriting_inputs, remove_stale
+
+    text = getattr(args, option)
+    kind = output_kind(text, f"--{option}", bag)
+    refuse_overwriting_inputs(text, inputs(args))
+    if kind == "bag":  # (a table's writer does this itself)
+        remove_stale(Path(text).resolve())
+    return kind
+
+
 def run_to_table(args: argparse.Namespace, sensor: VirtualForceSensor, frames: Any = None,
                  **table: Any) -> RunSummary:
     """Run the sensor over ``args.log`` (with ``args.tare`` seconds of tare, and camera or
-    tracker ``frames``) into ``args.out``."""
+    tracker ``frames``) into ``args.out``, which the command checked with ``prepare_output``
+    before its work."""
+    from vfsensor.progress import expect, log_length
     from vfsensor.runner import run_file
 
     tare = (0.0, float(args.tare)) if args.tare > 0 else None
-    return run_file(sensor, args.log, args.out, tare=tare, use_dq=not args.no_dq,
-                    tolerate_faults=args.tolerate_faults, joint_states=args.joint_states, frames=frames, **table)
+    with expect(log_length(args.log, args.joint_states)):
+        return run_file(sensor, args.log, args.out, tare=tare, use_dq=not args.no_dq,
+                        tolerate_faults=args.tolerate_faults, joint_states=args.joint_states, frames=frames,
+                        **table)

@@ -19,11 +19,16 @@ def run(args: argparse.Namespace) -> None:
     import json
 
     from vfsensor import report
+    from vfsensor.cli.common import check_writable
+    from vfsensor.errors import OutputError
     from vfsensor.experiments.control import double_contact, single_contact
     from vfsensor.io.bag import BagWriter
     from vfsensor.model import RobotModel
 
     out = Path(args.out)
+    check_writable(out / "summary.json", "--out")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"cannot write --out {out}: it is a file; give a folder")
     out.mkdir(parents=True, exist_ok=True)
     camera = not args.tracker
     robot = RobotModel("lwr4")

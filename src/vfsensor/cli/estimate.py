@@ -6,7 +6,16 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from vfsensor.cli.common import add_observer, add_robot, floats, make_sensor, per_joint, run_to_table
+from vfsensor.cli.common import (
+    add_observer,
+    add_robot,
+    floats,
+    load_robot,
+    make_sensor,
+    per_joint,
+    prepare_output,
+    run_to_table,
+)
 from vfsensor.errors import InputError
 
 if TYPE_CHECKING:
@@ -64,7 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="remove the residual bias measured over the first SECONDS of the log (robot at rest, "
                         "untouched), from detection and forces alike")
     p.add_argument("--out", required=True,
-                   help="output: .csv or .parquet table, or a ROS 2 bag folder (MCAP) for any other path")
+                   help="output: a .csv or .parquet table, or a ROS 2 bag (MCAP) folder: a name without a suffix")
     p.set_defaults(run=run)
 
 
@@ -86,9 +95,9 @@ def run(args: argparse.Namespace) -> None:
 
     from vfsensor._checks import scalar
     from vfsensor.detection import ContactDetector
-    from vfsensor.model import RobotModel
 
-    robot = RobotModel.load(args.robot)
+    prepare_output(args)
+    robot = load_robot(args)
     contacts = [parse_contact(c, robot) for c in args.contact]
     std = None if args.residual_std is None else per_joint(args.residual_std, "--residual-std", robot.n)
     if not (np.isfinite(args.tare) and args.tare >= 0):

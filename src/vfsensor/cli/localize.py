@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from vfsensor.cli.common import add_robot
+from vfsensor.cli.common import add_robot, inputs, load_robot, prepare_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-distance", type=float, default=0.07,
                    help="contact distance threshold [m] of hand positions (palm centres) and human points "
                         "(default 0.07)")
-    p.add_argument("--out", required=True, help="output CSV: t, n_contacts, c{k}_link, c{k}_x, c{k}_y, c{k}_z")
+    p.add_argument("--out", required=True,
+                   help="output table (.csv or .parquet): t, n_contacts, c{k}_link, c{k}_x, c{k}_y, c{k}_z")
     p.set_defaults(run=run)
 
 
@@ -27,11 +28,11 @@ def run(args: argparse.Namespace) -> None:
 
     from vfsensor.io.recording import read_recording
     from vfsensor.io.table import write_table
-    from vfsensor.model import RobotModel
     from vfsensor.perception.pipeline import DepthPerception
     from vfsensor.progress import bar
 
-    robot = RobotModel.load(args.robot)
+    prepare_output(args, bag=False)
+    robot = load_robot(args)
     rec = read_recording(args.recording, robot.n, hands=args.hands)
     use_hands = rec.hands is not None and (args.hands is not None or args.use_tracker)
     perception = DepthPerception(robot, rec.camera, max_distance=args.max_distance)
@@ -48,5 +49,5 @@ def run(args: argparse.Namespace) -> None:
         cols[f"c{j + 1}_link"] = np.array([r[j].link if j < len(r) else np.nan for r in rows], dtype=float)
         for a, axis in enumerate("xyz"):
             cols[f"c{j + 1}_{axis}"] = np.array([r[j].point[a] if j < len(r) else np.nan for r in rows])
-    write_table(args.out, cols, inputs=[args.recording] + ([args.hands] if args.hands else []))
+    write_table(args.out, cols, inputs=inputs(args))
     print(f"wrote {len(rows)} frames to {args.out}: contacts located in {sum(1 for r in rows if r)}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vfsensor.cli.common import add_observer, add_robot, make_sensor, run_to_table
+from vfsensor.cli.common import add_observer, add_robot, load_robot, make_sensor, prepare_output, run_to_table
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,13 +14,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot(p)
     add_observer(p)
     p.add_argument("--out", required=True,
-                   help="output: .csv or .parquet (t, r1..rn [Nm]), or a ROS 2 bag folder (MCAP) for any other path")
+                   help="output: a .csv or .parquet table (t, r1..rn [Nm], valid), or a ROS 2 bag (MCAP) folder: "
+                        "a name without a suffix")
     p.set_defaults(run=run, tare=0.0)
 
 
 def run(args: argparse.Namespace) -> None:
-    from vfsensor.model import RobotModel
 
-    robot = RobotModel.load(args.robot)
+    prepare_output(args)
+    robot = load_robot(args)
     summary = run_to_table(args, make_sensor(args, robot, locate=False), residual_only=True)
     print(f"wrote {summary.samples} samples to {args.out}")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from vfsensor.cli.common import add_robot, load_robot
+from vfsensor.cli.common import add_robot, check_writable, load_robot, output_kind
 from vfsensor.errors import InputError
 
 
@@ -15,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "is exactly the model.")
     p.add_argument("scenario", help="a scenario name, or 'list' to print them with what each does")
     p.add_argument("--out", help="output log (CSV or Parquet), or folder for the recording scenarios")
-    add_robot(p)
+    add_robot(p, default="lwr4")
     p.add_argument("--link", default=None, help="the pushed link of 'push' (index or name; default 4)")
     p.add_argument("--duration", type=float, default=None,
                    help="seconds to simulate (default: the scenario's; touch recordings round up to whole "
@@ -44,6 +45,12 @@ def run(args: argparse.Namespace) -> None:
         raise InputError(f"--duration must be at least 0.002 s (two samples at 1 kHz), got {args.duration}")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
+    if args.scenario in RECORDINGS:
+        check_writable(args.out, "--out")
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise InputError(f"--out {args.out}: a recording is a folder, and a file of that name exists")
+    elif args.scenario in SCENARIOS:
+        output_kind(args.out, bag=False)
     if args.payload is not None:
         raise InputError("--payload describes a load the real robot carries: the simulated robot has none")
     robot = load_robot(args)
@@ -60,4 +67,4 @@ def run(args: argparse.Namespace) -> None:
     extra = {"link": robot.link_index(args.link)} if args.link is not None else {}
     recording = chosen.run(args.duration or chosen.duration, noise, True, robot, **extra)
     write_table(args.out, recording.columns())
-    print(f"wrote {len(recording.t)} samples to {args.out}")
+    print(f"wrote {len(recording.t)} samples of robot {args.robot} to {args.out}")

@@ -23,10 +23,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> None:
     import json
 
+    from vfsensor.cli.common import check_json
     from vfsensor.experiments.detection import detection_trial
     from vfsensor.experiments.tables import format_tables, run_validation
     from vfsensor.experiments.tracking import dynamic_tracking
 
+    if args.json is not None:  # before the minutes of work, not after
+        check_json(args.json)
     results = run_validation(args.noise, args.seed, progress=True)
     print(format_tables(results))
     if args.extended:

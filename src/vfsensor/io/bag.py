@@ -38,6 +38,7 @@ from rosbags.typesys.store import Typestore
 
 from vfsensor.errors import InputError, LogFormatError, OutputError
 from vfsensor.io.log import Log, check_time
+from vfsensor.io.table import temporary_prefix
 from vfsensor.model import RobotModel
 from vfsensor.ros.adapter import (
     JOINT_STATE_TYPES,
@@ -339,7 +340,7 @@ class BagWriter:
             raise OutputError(f"output {self.path} exists and is not a ROS 2 bag folder (only a bag or an "
                               "empty folder is replaced): choose another output path, or a .csv or .parquet file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+        self._tmp = Path(tempfile.mkdtemp(prefix=temporary_prefix(self.path), dir=self.path.parent))
         self._writer = Writer(self._tmp / self.path.name, version=9, storage_plugin=StoragePlugin.MCAP)
         # zstd chunks (which Foxglove reads): the residual's names and the detection's strings
         # repeat every tick and shrink the file about tenfold

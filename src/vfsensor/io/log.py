@@ -43,6 +43,7 @@ FAR_BEYOND = 1.5  # x the limit: warned about
 NO_LIMIT_DQ, NO_LIMIT_TAU = 1e3, 1e5  # [rad/s], [Nm]: impossible when the URDF gives no limit
 MIN_RATE = 100.0  # [Hz]: slower logs are warned about (the observer's Euler step degrades)
 GAP = 5.0  # x the median sample period: a time gap
+RATE_SLACK = 1.001  # a median period this much over 1 / MIN_RATE is a slow log (jitter of a 100 Hz one is not)
 
 
 @dataclass
@@ -262,6 +263,8 @@ class _Checks:
         self.good = 0
         self.first_fault: str | None = None
         self.dq_checked = False
+        self.gaps = 0  # time gaps seen, the largest [s] and where it is
+        self.largest_gap: tuple[float, str] = (0.0, "")
 
     def warn(self, kind: str, message: str) -> None:
         if kind not in self.warned:
@@ -385,15 +388,17 @@ class _Checks:
         dt = np.diff(np.concatenate([[] if self.t_last is None else [self.t_last], tg]))
         if self.period is None and dt.size:
             self.period = float(_median(dt))
-            if self.period > 1.0 / MIN_RATE:
-                self.warn("rate", f"the sample rate is {1 / self.period:.3g} Hz, under {MIN_RATE:g} Hz: the "
-                                  "observer's discretisation error grows with the sample period")
+            if self.period > RATE_SLACK / MIN_RATE:  # (a 100 Hz log's jitter is not a slow log)
+                self.warn("rate", f"the sample rate is {1 / self.period:.4g} Hz, slower than the {MIN_RATE:g} Hz "
+                                  "the observer is made for: its discretisation error grows with the sample period")
         if self.period is not None and dt.size:
             gap = np.flatnonzero(dt > GAP * self.period)
-            if gap.size:
-                k = int(gap[0]) + (1 if self.t_last is None else 0)
-                self.warn("gap", f"{self.at(chunk, int(good[k]))}: a time gap of {dt[gap[0]]:.4g} s (sample period "
-                                 f"{self.period:.3g} s): the residual is not reliable across it")
+            if gap.size:  # counted over the whole file, warned about at its end
+                self.gaps += int(gap.size)
+                i = int(gap[np.argmax(dt[gap])])
+                if dt[i] > self.largest_gap[0]:
+                    k = i + (1 if self.t_last is None else 0)
+                    self.largest_gap = (float(dt[i]), self.at(chunk, int(good[k])))
             if "float32" not in self.warned and self._float32(tg) and dt.size > 1 and np.ptp(dt) > 0:
                 res = float(np.spacing(np.float32(np.max(np.abs(tg)))))
                 if res > 0.01 * self.period:
@@ -431,6 +436,11 @@ class _Checks:
                             "units and order, or let vfsensor derive velocities from q (--no-dq)")
 
     def finish(self) -> None:
+        if self.gaps:
+            size, where = self.largest_gap
+            what = "a time gap" if self.gaps == 1 else f"{self.gaps} time gaps"
+            self.warn("gap", f"{what} over {GAP:g} sample periods ({self.period:.3g} s), the largest {size:.4g} s at "
+                             f"{where}: the residual is not reliable across {'it' if self.gaps == 1 else 'them'}")
         if self.good < 2:
             raise LogFormatError(f"{self.path}: fewer than two usable samples"
                                  + (f"; the first fault: {self.first_fault}" if self.first_fault else ""))

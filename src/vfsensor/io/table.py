@@ -14,9 +14,14 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import io
 import os
+import re
+import shutil
 import tempfile
+import warnings
+from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +31,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vfsensor.errors import InputError, LogFormatError, OutputError
+from vfsensor.errors import InputError, LogFormatError, OutputError, VfsensorWarning
 
 if TYPE_CHECKING:  # PyArrow is imported where it is used, so that `vfsensor --help` does not load it
     import pyarrow as pa
@@ -116,9 +121,23 @@ class TableReader:
             self.names = list(self._parquet.schema_arrow.names)
         if not self.names:
             raise LogFormatError(f"{self.path}: no columns")
-        dup = sorted({n for n in self.names if self.names.count(n) > 1})
+        dup = sorted(n for n, k in Counter(self.names).items() if k > 1)  # (linear: tables may be wide)
         if dup:
             raise LogFormatError(f"{self.path}: duplicate column names {', '.join(dup)}")
+
+    def close(self) -> None:
+        """Release the file (a Parquet reader's threads and buffers); the reader is done."""
+        parquet = getattr(self, "_parquet", None)
+        if parquet is not None:
+            self._parquet = None
+            with contextlib.suppress(Exception):
+                parquet.close()
+
+    def __enter__(self) -> TableReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _read_csv_header(self) -> None:
         try:
@@ -187,8 +206,9 @@ class TableReader:
             if not (name in text or numeric or pa.types.is_string(typ) or pa.types.is_large_string(typ)):
                 raise LogFormatError(f"{self.path}: column {name!r} holds {typ}, expected numbers")
         row = 1
+        batches = self._parquet.iter_batches(batch_size=chunk_rows, columns=wanted)
         try:
-            for batch in self._parquet.iter_batches(batch_size=chunk_rows, columns=wanted):
+            for batch in batches:
                 cols = {name: _text(batch.column(name)) if name in text
                         else self._numbers(batch.column(name), name, row) for name in wanted}
                 n = batch.num_rows
@@ -197,6 +217,9 @@ class TableReader:
         except (pa.ArrowException, OSError) as exc:
             raise LogFormatError(f"{self.path}: unreadable Parquet data after row {row - 1}: "
                                  f"{_first_line(exc)}") from None
+        finally:  # stop PyArrow's reader (and its threads) now, not at the interpreter's exit
+            batches.close()
+            self.close()
 
     def _numbers(self, column: Any, name: str, row: int) -> Array:
         """A Parquet column as float64; text cells must be numbers (a column whose first
@@ -220,11 +243,12 @@ class TableReader:
         import pyarrow as pa
         import pyarrow.csv as pacsv
         read = pacsv.ReadOptions(column_names=self.names, block_size=1 << 22)
-        parse = pacsv.ParseOptions(quote_char=False, ignore_empty_lines=False)
+        parse = pacsv.ParseOptions(quote_char=False, ignore_empty_lines=True)
         types = {w: pa.string() if w in text else pa.float64() for w in wanted}
         convert = pacsv.ConvertOptions(column_types=types, include_columns=wanted,
                                        null_values=_NULLS, strings_can_be_null=True, quoted_strings_can_be_null=True)
-        index = [self.names.index(w) for w in wanted]
+        position = {name: i for i, name in enumerate(self.names)}
+        index = [position[w] for w in wanted]
         try:
             fh: BinaryIO = self.path.open("rb")
         except OSError as exc:
@@ -234,14 +258,18 @@ class TableReader:
             line = self._header_line + 1
             try:
                 for block in _blocks(fh):
-                    try:  # without quoting and with blank lines refused, one row is one line
+                    rows = block.count(b"\n") + 1  # lines in the block
+                    try:  # without quoting, one row is one line (blank lines skipped: numbered below)
                         table = pacsv.read_csv(io.BytesIO(block), read, parse, convert)
-                        rows = table.num_rows
+                        numbers = np.arange(line, line + rows)
+                        if table.num_rows != rows:
+                            numbers = numbers[[bool(raw.strip()) for raw in block.split(b"\n")]]
+                        if len(numbers) != table.num_rows:  # (a line of spaces, say): the exact parse
+                            raise ValueError("blank lines")
                         chunk = Chunk({w: _text(table.column(w)) if w in text
                                        else np.asarray(table.column(w).to_numpy(), dtype=np.float64) for w in wanted},
-                                      np.arange(line, line + rows))
+                                      numbers)
                     except (pa.ArrowException, ValueError):
-                        rows = block.count(b"\n") + 1
                         chunk = self._parse_block(block, line, wanted, index, tolerate, text)
                     line += rows
                     yield chunk
@@ -253,7 +281,8 @@ class TableReader:
                      tolerate: bool, text: list[str]) -> Chunk:
         """The slow, exact parse of a block PyArrow refused: reads it or names the bad cell."""
         width = len(self.names)
-        is_text = [w in text for w in wanted]
+        textual = set(text)
+        is_text = [w in textual for w in wanted]
         values: list[list[Any]] = []
         lines: list[int] = []
         bad: list[bool] = []
@@ -408,7 +437,8 @@ class TableWriter:
     def __enter__(self) -> TableWriter:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
+            remove_stale(self.path)
+            fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=temporary_prefix(self.path), suffix=".tmp")
         except OSError as exc:
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self._tmp = Path(name)
@@ -519,6 +549,59 @@ def _mode(path: Path) -> int:
         umask = os.umask(0)
         os.umask(umask)
         return 0o666 & ~umask
+
+
+def temporary_prefix(path: str | Path) -> str:
+    """The name prefix of the temporary file or folder an output is written into before it
+    replaces ``path``: hidden, and carrying the writer's process id, by which a later run
+    tells a dead run's leftover (SIGKILL, a power cut) from a live one's."""
+    return f".{Path(path).name}.{os.getpid()}."
+
+
+def remove_stale(path: str | Path) -> list[Path]:
+    """Remove the temporary outputs that runs killed while writing ``path`` left beside it
+    (see ``temporary_prefix``: their process is gone), and warn about those whose process
+    is still running or cannot be told (an older vfsensor's, named without one). Returns
+    the ones removed."""
+    path = Path(path)
+    pattern = re.compile(re.escape(f".{path.name}.") + r"(?:(\d+)\.)?[A-Za-z0-9_]{8}(?:\.tmp)?$")
+    removed: list[Path] = []
+    try:
+        entries = list(path.parent.iterdir()) if path.parent.is_dir() else []
+    except OSError:
+        return removed
+    for entry in entries:
+        match = pattern.match(entry.name)
+        if match is None:
+            continue
+        pid = int(match.group(1)) if match.group(1) else None
+        if pid is not None and pid != os.getpid() and not _alive(pid):
+            with contextlib.suppress(OSError):
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry)
+                else:
+                    entry.unlink()
+                removed.append(entry)
+                continue
+        if pid != os.getpid():
+            owner = f"of process {pid}, still running" if pid is not None else "of an unknown run"
+            warnings.warn(f"{entry}: a temporary output for {path.name} {owner}; remove it if no run is writing "
+                          f"{path.name}", VfsensorWarning, stacklevel=2)
+    if removed:
+        warnings.warn(f"removed {len(removed)} temporary output(s) of killed runs beside {path}: "
+                      f"{', '.join(e.name for e in removed)}", VfsensorWarning, stacklevel=2)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (signal 0 checks without sending anything)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError as exc:  # EPERM: it exists, as another user's
+        return exc.errno == errno.EPERM
+    return True
 
 
 def refuse_overwriting_inputs(path: str | Path, inputs: Sequence[str | Path]) -> None:

@@ -44,8 +44,15 @@ def example_robot_data() -> Path | None:
     return folder if folder.is_dir() else None
 
 
+def choices() -> str:
+    """The robot names ``--robot`` takes, for messages."""
+    return ", ".join([*BUNDLED, *NAMED])
+
+
 def bundled_urdf(name: str) -> Path:
-    """Path of a bundled or named robot's URDF; ModelError naming the valid ones otherwise."""
+    """Path of a bundled or named robot's URDF (the name in any case: ``Panda`` is ``panda``);
+    ModelError naming the valid ones otherwise."""
+    name = name.lower()
     if name in BUNDLED:
         return _HERE / f"{name}.urdf"
     if name in NAMED:
@@ -53,5 +60,4 @@ def bundled_urdf(name: str) -> Path:
         if folder is None:
             raise ModelError(f"robot {name!r} comes from example-robot-data: pip install example-robot-data")
         return folder / NAMED[name].path
-    raise ModelError(f"unknown robot {name!r}: named robots are {', '.join([*BUNDLED, *NAMED])}, "
-                     "or give the path of a URDF file")
+    raise ModelError(f"unknown robot {name!r}: named robots are {choices()}, or give the path of a URDF file")
