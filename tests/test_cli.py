@@ -24,7 +24,8 @@ def test_simulate_then_residual_recovers_the_true_torque(log: Path, tmp_path: Pa
     out = tmp_path / "r.csv"
     assert main(["residual", str(log), "--robot", "lwr4", "--gain", "200", "--out", str(out)]) == 0
     r, truth = read_table(out), read_log(log, 7)
-    assert list(r) == ["t"] + [f"r{j}" for j in range(1, 8)]
+    assert list(r) == ["t"] + [f"r{j}" for j in range(1, 8)] + ["valid"]  # as estimate's: 0 for a skipped sample
+    assert np.all(r["valid"] == 1)
     tau_ext = truth.extra_block("tau_ext")
     assert tau_ext is not None
     settled = truth.t > 1.3

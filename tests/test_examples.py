@@ -60,3 +60,30 @@ def test_the_readme_snippet_runs(capsys: pytest.CaptureFixture[str]) -> None:
     exec(snippet.group(1), {})
     valid, contact = capsys.readouterr().out.split()[:2]
     assert (valid, contact) == ("True", "False")  # a robot holding still under gravity alone
+
+
+@pytest.mark.slow
+def test_the_readme_panda_command_locates_the_simulated_push(tmp_path: Path) -> None:
+    """The README's Panda ``--localize residual`` line, run on ``vfsensor simulate push --robot
+    panda`` (a push leaning up to 39 degrees off the surface normal), finds the point within
+    a few mm: its friction cone must hold such a push."""
+    from vfsensor.cli import main
+    from vfsensor.io.table import read_table
+    from vfsensor.robots import example_robot_data
+
+    if example_robot_data() is None:  # data only: no module to importorskip
+        pytest.skip("needs example-robot-data")
+
+    readme = (ROOT / "README.md").read_text()
+    line = re.search(r"^vfsensor estimate LOG --robot panda --localize residual.*?(?=\s+#|$)", readme, re.M)
+    assert line is not None
+    log, out = tmp_path / "push.csv", tmp_path / "out.parquet"
+    assert main(["simulate", "push", "--robot", "panda", "--out", str(log)]) == 0
+    argv = line.group(0).split()[1:]
+    assert main([str(log) if a == "LOG" else str(out) if a == "OUT.parquet" else a for a in argv]) == 0
+    truth, got = read_table(log), read_table(out, text=["kind", "c1_source"])
+    true_point = np.column_stack([truth[f"f1_p{a}"] for a in "xyz"])
+    point = np.column_stack([got[f"c1_{a}"] for a in "xyz"])
+    both = np.isfinite(true_point).all(axis=1) & np.isfinite(point).all(axis=1)
+    assert both.sum() > 1000
+    assert np.median(np.linalg.norm(point[both] - true_point[both], axis=1)) < 0.005  # [m]

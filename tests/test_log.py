@@ -261,7 +261,7 @@ def test_write_errors_name_the_path(tmp_path: Path) -> None:
 
 def test_bags_are_dispatched_to_the_bag_reader(lwr4: RobotModel, tmp_path: Path, monkeypatch) -> None:
     bag = tmp_path / "run.mcap"
-    bag.write_bytes(b"")
+    bag.write_bytes(b"\x89MCAP0\r\n")  # its magic: a file that looks like an MCAP
     monkeypatch.setitem(sys.modules, "vfsensor.io.bag", None)  # the reader absent: a clear error
     with pytest.raises(LogFormatError, match=r"reading ROS bags needs vfsensor\.io\.bag"):
         iter_log(bag, lwr4)
@@ -274,6 +274,7 @@ def test_bags_are_dispatched_to_the_bag_reader(lwr4: RobotModel, tmp_path: Path,
             return iter(())
 
     monkeypatch.setitem(sys.modules, "vfsensor.io.bag", Reader)
+    (tmp_path / "metadata.yaml").write_text("")  # a bag folder, as far as the dispatch tells
     for path in (bag, tmp_path / "x.db3", tmp_path / "x.bag", tmp_path):
         assert list(iter_log(path, lwr4, joint_states="/arm/joint_states", chunk_size=10)) == []
     assert [c[0] for c in calls] == [bag, tmp_path / "x.db3", tmp_path / "x.bag", tmp_path]

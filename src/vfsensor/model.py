@@ -102,11 +102,12 @@ class RobotModel:
         dirs = [package_dirs] if isinstance(package_dirs, (str, Path)) else list(package_dirs)
         root, problems = description.parse(path, dirs)
         text, continuous = description.pinocchio_text(root)
-        try:
-            full = pin.buildModelFromXML(text)
-            geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
+        try:  # urdfdom and assimp print their own lines on a bad file: captured, the error says it once
+            with description.native_stderr() as said:
+                full = pin.buildModelFromXML(text)
+                geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
         except (ValueError, RuntimeError) as exc:
-            raise ModelError(f"cannot load URDF {path}: {str(exc).splitlines()[0]}") from exc
+            raise ModelError(description.load_error(path, root, exc, said)) from exc
         self.urdf_path, self.name, self._root = path, full.name, root
         self.locked = self._locks(full, root, dict(lock or {}), path)
         ids = [full.getJointId(name) for name in self.locked]

@@ -232,7 +232,7 @@ def run_file(sensor: VirtualForceSensor, log_path: str | Path, out: str | Path, 
         sensor: the configured sensor (attached points included).
         log_path: the joint-signal log: ``.csv``, ``.parquet`` or a ROS bag (``joint_states``
             is its JointState topic).
-        out: the result: a ``.csv`` or ``.parquet`` table (``t, r1..rn`` only with
+        out: the result: a ``.csv`` or ``.parquet`` table (``t, r1..rn, valid`` only with
             ``residual_only``, else the columns of ``columns(**table)``), or any other path
             for a ROS 2 bag folder (MCAP) of the standard messages.
         tare, use_dq, frames: as in ``run_log``; tolerate_faults: skip and flag bad samples of the file.
@@ -274,5 +274,5 @@ def run_file(sensor: VirtualForceSensor, log_path: str | Path, out: str | Path, 
 def _table(estimates: list[Estimate], n: int, residual_only: bool, table: dict[str, Any]) -> dict[str, Any]:
     if residual_only:
         cols = columns(estimates, n)
-        return {k: v for k, v in cols.items() if k == "t" or (k[0] == "r" and k[1:].isdigit())}
+        return {k: v for k, v in cols.items() if k in ("t", "valid") or (k[0] == "r" and k[1:].isdigit())}
     return columns(estimates, n, **table)

@@ -4,11 +4,13 @@ defines ``register(subparsers)``; errors print one line and exit non-zero."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
 import sys
 import warnings
+from collections.abc import Iterator
 from typing import Any, NoReturn
 
 from vfsensor.errors import VfsensorError, VfsensorWarning
@@ -59,13 +61,33 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(tokens)
     args.parser = parser
     args.config_file = config  # an input too: no output may replace it
-    if getattr(args, "verbose", False):  # the model's notes (INFO), which are otherwise not shown
-        import logging
+    with _notes(getattr(args, "verbose", False)):
+        return _run(args)
 
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("%(message)s"))
-        logging.getLogger("vfsensor").addHandler(handler)
-        logging.getLogger("vfsensor").setLevel(logging.INFO)
+
+@contextlib.contextmanager
+def _notes(verbose: bool) -> Iterator[None]:
+    """With ``verbose``, the model's notes (INFO: the joints locked because they are off the
+    arm) on stderr, for the command's run; without, warnings only (Python's default)."""
+    if not verbose:
+        yield
+        return
+    import logging
+
+    log = logging.getLogger("vfsensor")
+    handler, level = logging.StreamHandler(sys.stderr), log.level
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(level)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the parsed command: its errors as one line and an exit status."""
 
     default_show = warnings.showwarning
 

@@ -21,6 +21,7 @@ from vfsensor.errors import InputError
 if TYPE_CHECKING:
     from vfsensor.model import RobotModel
 
+MAX_REACH = 100.0  # [m] from the base: farther is no point on an arm (a unit or a typo)
 MODES = ("norm", "joint")  # ContactDetector's modes (kept here: the parser imports nothing heavy)
 
 
@@ -87,6 +88,9 @@ def parse_contact(text: str, robot: RobotModel) -> tuple[int, Any]:
     point = floats(coords, f"--contact {text!r} point")
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise InputError(f"--contact point must be three finite numbers X,Y,Z [m], got {coords!r}")
+    if np.max(np.abs(point)) > MAX_REACH:  # (1e308 overflows the geometry; no arm is that large)
+        raise InputError(f"--contact point {coords!r} is over {MAX_REACH:g} m from the base: a point on the robot is "
+                         "nearer (base-frame coordinates in metres)")
     return robot.link_index(link.strip()), point
 
 

@@ -119,6 +119,7 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
 
         robot = RobotModel.load(robot)
     if is_bag(path):
+        check_bag_path(Path(path))
         try:
             from vfsensor.io.bag import iter_bag  # type: ignore[import-not-found,unused-ignore]
         except ImportError as exc:
@@ -126,6 +127,42 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
                                  f"({exc}); convert the log to .csv or .parquet") from None
         return iter_bag(path, robot, topic=joint_states, chunk_size=chunk_size)  # type: ignore[no-any-return]
     return _iter_table(Path(path), robot, chunk_size, use_dq, tolerate_faults, extra)
+
+
+MAGIC = {b"\x89MCAP": ".mcap", b"SQLite format 3\x00": ".db3", b"#ROSBAG": ".bag"}  # file starts by format
+FORMATS = {".mcap": "an MCAP file (ROS 2)", ".db3": "a SQLite3 bag (ROS 2)", ".bag": "a ROS 1 bag"}
+
+
+def check_bag_path(path: Path) -> None:
+    """LogFormatError saying what ``path`` is when it cannot be the bag it looks like: a
+    folder without ``metadata.yaml`` (a ROS 2 bag folder has one), or a file whose content is
+    not what its suffix says (an MCAP file renamed ``.bag``, say)."""
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return
+        inside = sorted(p.name for p in path.iterdir() if p.suffix.lower() in (*BAG_SUFFIXES, ".csv", ".parquet"))
+        hint = f"; give one of its files instead ({', '.join(inside[:3])})" if inside else ""
+        raise LogFormatError(f"cannot read bag {path}: a folder without metadata.yaml is not a ROS 2 bag folder (a "
+                             f"bag folder holds metadata.yaml beside its .mcap or .db3 files){hint}")
+    if not path.is_file():
+        return  # the reader names a missing bag
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(16)
+    except OSError:
+        return
+    if not head:
+        raise LogFormatError(f"cannot read bag {path}: the file is empty")
+    found = next((suffix for magic, suffix in MAGIC.items() if head.startswith(magic)), None)
+    named = path.suffix.lower()
+    if found == named:
+        return
+    if found is not None:
+        raise LogFormatError(f"cannot read bag {path}: named {named} but it is {FORMATS[found]}: rename it "
+                             f"{path.stem}{found}")
+    raise LogFormatError(f"cannot read bag {path}: not {FORMATS.get(named, 'a bag')} (its first bytes are "
+                         f"{head[:8]!r}); a log is a .csv or .parquet table or a ROS bag (.mcap, .db3, .bag or a "
+                         "bag folder)")
 
 
 def read_log(path: str | Path, robot: RobotModel | int | None = None, **options: Any) -> Log:

@@ -10,10 +10,13 @@ mesh path resolves from the URDF's folder.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +99,101 @@ def parse(path: Path, package_dirs: Iterable[str | Path] = ()) -> tuple[ET.Eleme
                 else:
                     mesh.set("filename", str(found.resolve()))
     check_inertials(root, path)
+    check_joints(root, path)
     return root, problems
+
+
+MOVING = ("revolute", "continuous", "prismatic")
+
+
+def check_joints(root: ET.Element, path: Path) -> None:
+    """ModelError naming the joint of a moving joint whose axis is not a direction (``0 0 0``
+    would give a joint that moves nothing, and phantom residuals) or whose limits are in the
+    wrong order (every logged position would then be refused as outside them)."""
+    for joint in root.iter("joint"):
+        kind, name = joint.get("type"), str(joint.get("name"))
+        if kind not in MOVING:
+            continue
+        axis_el = joint.find("axis")
+        text = axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0"  # URDF's default axis
+        try:
+            axis = np.array([float(v) for v in text.split()])
+        except ValueError:
+            axis = np.array([])
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)):
+            raise ModelError(f"{path}: joint {name}: axis xyz={text!r} is not three numbers")
+        if np.linalg.norm(axis) < 1e-9:
+            raise ModelError(f"{path}: joint {name}: axis xyz={text!r} is no direction (a {kind} joint needs a "
+                             "non-zero axis, e.g. '0 0 1')")
+        limit = joint.find("limit")
+        if limit is None or kind == "continuous":
+            continue
+        try:
+            lower, upper = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+        except ValueError:
+            raise ModelError(f"{path}: joint {name}: limit lower={limit.get('lower')!r} upper={limit.get('upper')!r} "
+                             "are not numbers") from None
+        if lower > upper:
+            raise ModelError(f"{path}: joint {name}: limit lower={lower:g} is above upper={upper:g} (swapped?): "
+                             "the URDF's limits must be lower <= upper")
+
+
+@contextlib.contextmanager
+def native_stderr() -> Iterator[list[str]]:
+    """Capture what native libraries (urdfdom, assimp) write to the process's stderr in the
+    block, as lines in the yielded list (filled at the end), instead of letting them add lines
+    to vfsensor's one-line errors. Where fd 2 cannot be redirected, nothing is captured."""
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield lines
+        return
+    with tempfile.TemporaryFile() as sink:
+        sys.stderr.flush()
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines += [ln.strip() for ln in sink.read().decode("utf-8", errors="replace").splitlines() if ln.strip()]
+
+
+def load_error(path: Path, root: ET.Element, exc: BaseException, said: list[str]) -> str:
+    """A one-line message for Pinocchio's refusal of the description at ``path``: a mesh file
+    the mesh loader cannot read is named (its own message names only its source file);
+    otherwise the error's first line, or that of the native library's output ``said``."""
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    if "mesh" in text.lower() or "assimp" in text.lower():
+        bad = broken_mesh(root)
+        if bad is not None:
+            return f"cannot load URDF {path}: cannot read the mesh {bad[0]} ({bad[1]})"
+    if said and ("From file" in first or not first):
+        first = said[0]
+    return f"cannot load URDF {path}: {first}"
+
+
+def broken_mesh(root: ET.Element) -> tuple[str, str] | None:
+    """The first collision mesh (its resolved file) the mesh loader cannot read, and why."""
+    import coal  # Pinocchio's collision library, loaded with it
+
+    loader = coal.MeshLoader()
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        try:
+            with native_stderr():
+                loader.load(name, np.ones(3))
+        except Exception as exc:  # the loader raises its own kinds
+            # assimp's reason, without coal's "From file/in function/at line" and "Hint" lines
+            lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+            reason = [ln for ln in lines if not ln.startswith(("From file", "in function", "at line", "Hint",
+                                                                "message: Could not load"))]
+            return name, (reason[0] if reason else lines[-1] if lines else type(exc).__name__)[:200]
+    return None
 
 
 def _float(element: ET.Element, name: str, link: str, path: Path, default: str = "0") -> float:
