@@ -190,10 +190,14 @@ def test_bags_that_are_not_what_they_look_like(log: Path, tmp_path: Path, capsys
     (tmp_path / "nometa").mkdir()
     (tmp_path / "nometa" / "x.mcap").write_bytes(mcap.read_bytes())
     (tmp_path / "text.mcap").write_text("t,q1\n")
+    (tmp_path / "badyaml").mkdir()
+    (tmp_path / "badyaml" / "x.mcap").write_bytes(mcap.read_bytes())
+    (tmp_path / "badyaml" / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [9\n  : x\n")
     out = str(tmp_path / "r.csv")
     for path, said in (("renamed.bag", "named .bag but it is an MCAP file (ROS 2): rename it renamed.mcap"),
                        ("nometa", "a folder without metadata.yaml is not a ROS 2 bag folder"),
-                       ("text.mcap", "not an MCAP file (ROS 2)")):
+                       ("text.mcap", "not an MCAP file (ROS 2)"),
+                       ("badyaml", "while parsing a flow sequence | in \"<unicode string>\", line 2, column 12:")):
         assert main(["residual", str(tmp_path / path), "--robot", "lwr4", "--out", out]) == 1
         assert said in one_line(capsys)
     assert main(["residual", str(mcap), "--robot", "lwr4", "--out", out]) == 0
@@ -269,3 +273,34 @@ def test_error_paths_under_load_end_with_their_one_line(log: Path, tmp_path: Pat
     for status, err in results:
         assert status == 1 and len(err.strip().splitlines()) == 1, err
         assert "terminate called" not in err
+
+
+def test_a_bag_with_its_robot_description_needs_no_robot_option(log: Path, tmp_path: Path, capsys) -> None:
+    """The robot of a bag's own /robot_description (as robot_state_publisher records it):
+    the same result as with --robot, and a warning saying where the robot came from."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from vfsensor.io.bag import TYPESTORE, rosbags_factory
+    from vfsensor.io.log import read_log
+    from vfsensor.ros.adapter import stamp_ns
+
+    data = read_log(log, 7)
+    make = rosbags_factory()
+    names = [f"lwr_joint_{j}" for j in range(1, 8)]
+    with Writer(tmp_path / "run", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        urdf = writer.add_connection("/robot_description", "std_msgs/msg/String", typestore=TYPESTORE)
+        states = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        writer.write(urdf, 0, TYPESTORE.serialize_cdr(make("std_msgs/msg/String", data=LWR.read_text()),
+                                                      "std_msgs/msg/String"))
+        for i in range(len(data.t)):
+            ns = stamp_ns(data.t[i])
+            header = make("std_msgs/msg/Header", stamp=make("builtin_interfaces/msg/Time", sec=ns // 10**9,
+                                                             nanosec=ns % 10**9))
+            msg = make("sensor_msgs/msg/JointState", header=header, name=names, position=data.q[i],
+                       velocity=data.dq[i], effort=data.tau[i])
+            writer.write(states, ns, TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert main(["residual", str(tmp_path / "run"), "--out", str(a)]) == 0
+    assert "no --robot: the robot is lwr4, from" in one_line(capsys)
+    assert main(["residual", str(tmp_path / "run"), "--robot", "lwr4", "--out", str(b)]) == 0
+    assert a.read_bytes() == b.read_bytes()

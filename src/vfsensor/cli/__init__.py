@@ -158,7 +158,12 @@ def _terminate(signum: int, frame: Any) -> None:
 def one_line(message: str) -> str:
     """``message`` on one line: the context other libraries put on further lines (YAML's
     marks, xacro's include stack) joined to it."""
-    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    lines: list[str] = []
+    for line in (raw.strip() for raw in message.splitlines()):
+        if line.startswith("^") and lines:  # a "^" marker under a quoted source line: the mark before names the place
+            lines.pop()
+        elif line:
+            lines.append(line)
     return " | ".join(lines) if lines else message.strip()
 
 

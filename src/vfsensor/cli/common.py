@@ -95,14 +95,64 @@ def parse_payload(text: str) -> tuple[Any, ...]:
 
 
 def load_robot(args: argparse.Namespace) -> RobotModel:
-    """The robot the options describe; InputError listing the choices when none is named."""
+    """The robot the options describe, else that of a bag log's own ``/robot_description``;
+    InputError listing the choices when there is neither."""
+    import warnings
+
+    from vfsensor.errors import VfsensorWarning
     from vfsensor.model import RobotModel
     from vfsensor.robots import choices
 
-    if args.robot is None:
+    source = args.robot
+    if source is None and getattr(args, "log", None) is not None:
+        urdf = bag_description(args.log)
+        if urdf is not None:
+            source = RobotSource(str(urdf), args.payload, args.package_dir,
+                                 dict(parse_lock(text) for text in args.lock) or None)
+    if source is None:
         raise InputError(f"--robot is required: a robot name ({choices()}; see 'vfsensor robots'), the path of "
-                         "a URDF or xacro file, or robot = ... in the --config file")
-    return RobotModel.load(args.robot)
+                         "a URDF or xacro file, or robot = ... in the --config file (a bag log with a "
+                         "/robot_description needs none)")
+    robot = RobotModel.load(source)
+    if source is not args.robot:
+        warnings.warn(f"no --robot: the robot is {robot.name}, from {args.log}'s /robot_description",
+                      VfsensorWarning, stacklevel=2)
+    return robot
+
+
+def bag_description(log: str, topic: str = "/robot_description") -> Path | None:
+    """The URDF a bag log carries on ``topic`` (std_msgs/String), written to vfsensor's cache
+    (named by its content), or None: the log is no bag, has no such topic, or cannot be read
+    (the log's reader then says why)."""
+    import hashlib
+
+    from vfsensor.io.log import is_bag
+
+    if not is_bag(log) or not Path(log).exists():
+        return None
+    try:
+        from rosbags.highlevel import AnyReader
+
+        from vfsensor.io.bag import TYPESTORE
+        from vfsensor.io.log import check_bag_path
+        from vfsensor.robots.description import CACHE
+
+        check_bag_path(Path(log))
+        with AnyReader([Path(log)], default_typestore=TYPESTORE) as reader:
+            found = [c for c in reader.connections if c.topic == topic and c.msgtype == "std_msgs/msg/String"]
+            text = next((str(getattr(reader.deserialize(raw, c.msgtype), "data", ""))
+                         for c, _, raw in reader.messages(connections=found)), None)
+    except Exception:  # any reader error: no description (the run's reader names the problem)
+        return None
+    if not text or "<robot" not in text:
+        return None
+    path = CACHE / "descriptions" / f"{hashlib.sha1(text.encode()).hexdigest()[:16]}.urdf"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)  # atomic: parallel runs never read half a file
+    return path
 
 
 def add_observer(parser: argparse.ArgumentParser) -> None:
