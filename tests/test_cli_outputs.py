@@ -4,7 +4,6 @@ libraries' own lines included)."""
 
 from __future__ import annotations
 
-import io
 import re
 import subprocess
 import sys
@@ -229,20 +228,37 @@ def test_a_reader_stopped_early_releases_its_file(tmp_path: Path) -> None:
     assert reader._parquet is None
 
 
-def test_progress_bars_show_a_total_and_work_without_a_width(monkeypatch) -> None:
-    from vfsensor import progress
+def test_progress_bars_show_a_total_and_work_without_a_width(tmp_path: Path) -> None:
+    """On a terminal that reports no size (a fresh pty is 0 x 0), the bar still shows, with
+    the total from the file and the time left."""
+    import os
+    import pty
 
-    class Terminal(io.StringIO):
-        def isatty(self) -> bool:
-            return True
+    from vfsensor.benchmark import motion
+    from vfsensor.model import RobotModel
 
-    screen = Terminal()
-    monkeypatch.setattr(sys, "stderr", screen)
-    monkeypatch.setenv("COLUMNS", "0")  # a terminal that reports no width
-    with progress.expect(lambda: 300):
-        assert sum(progress.bar(iter(range(300)), "samples")) == sum(range(300))
-    text = screen.getvalue()
-    assert "/300 [" in text and "sample" in text and "<" in text, text  # done/total [elapsed<left]
+    robot = RobotModel("lwr4")
+    t, q, dq, tau = motion(robot, 20_000)
+    log = tmp_path / "log.csv"
+    write_table(log, {"t": t} | {f"{name}{j + 1}": x[:, j] for name, x in (("q", q), ("dq", dq), ("tau", tau))
+                                  for j in range(7)})
+    main_fd, child_fd = pty.openpty()
+    run = subprocess.Popen([sys.executable, "-m", "vfsensor", "residual", str(log), "--robot", "lwr4", "--out",
+                            str(tmp_path / "r.csv")], stderr=child_fd, stdout=subprocess.DEVNULL)
+    os.close(child_fd)
+    said = b""
+    while True:
+        try:
+            data = os.read(main_fd, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        said += data
+    os.close(main_fd)
+    assert run.wait(timeout=120) == 0
+    text = said.decode(errors="replace")
+    assert re.search(r"samples: +\d+%\|.*\|.*/20\.0k \[\d\d:\d\d<\d\d:\d\d", text), text[-500:]
 
 
 @pytest.mark.slow

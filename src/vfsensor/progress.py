@@ -49,10 +49,12 @@ def bar(items: Iterable[T], label: str, show: bool = True, total: int | None = N
             total = counter() if counter is not None else None
     from tqdm import tqdm
 
-    # a fixed width: tqdm's own guess fails on terminals that report none (0 columns, or TERM=dumb)
-    columns = shutil.get_terminal_size((WIDTH, 24)).columns or WIDTH
+    # the size given, not tqdm's own guess: a terminal that reports 0 x 0 (a pty nobody sized, as
+    # under `script` or some CI runners) made tqdm hide the bar as if it were below the screen
+    size = shutil.get_terminal_size((WIDTH, 24))
     yield from tqdm(items, desc=label, total=total, unit=UNITS.get(label, "step"), unit_scale=True, leave=False,
-                    mininterval=0.5, ncols=min(columns, WIDTH), dynamic_ncols=False)
+                    mininterval=0.5, ncols=min(size.columns or WIDTH, WIDTH), nrows=size.lines or 24,
+                    dynamic_ncols=False)
 
 
 def log_length(path: str | Path, topic: str = "/joint_states") -> Callable[[], int | None]:
