@@ -108,6 +108,8 @@ class RobotModel:
                 geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
         except (ValueError, RuntimeError) as exc:
             raise ModelError(description.load_error(path, root, exc, said)) from exc
+        for line in said:  # what the native parsers said of a file they loaded: a note (--verbose)
+            log.info("vfsensor: %s: %s", path.name, line)
         self.urdf_path, self.name, self._root = path, full.name, root
         self.locked = self._locks(full, root, dict(lock or {}), path)
         ids = [full.getJointId(name) for name in self.locked]

@@ -115,7 +115,8 @@ def _run(args: argparse.Namespace) -> int:
             args.run(args)
     except VfsensorError as exc:
         return _fail(args.command, str(exc), exc)
-    except BrokenPipeError:  # the reader went away (``| head``): nothing more to say
+    except BrokenPipeError as exc:  # the reader went away (``| head``): nothing more to say
+        _release(exc)
         sys.stderr.close()
         return 0
     except OSError as exc:

@@ -270,21 +270,26 @@ def _iter_table(path: Path, robot: RobotModel | int | None, chunk_size: int, use
         layout.extra = []
     checks = _Checks(path, reader.unit, robot, layout, tolerate)
     wanted = ["t", *layout.q, *(layout.dq or ()), *layout.tau, *layout.extra]
-    chunks = reader.chunks(chunk_size, [c for c in reader.names if c in wanted], tolerate)
-    pending = next(chunks, None)
-    if pending is None:
-        raise LogFormatError(f"{path}: no data rows (only a header)")
-    first = True
-    while pending is not None:
-        log = checks.log(pending)  # before reading on: the first bad line is the one named
-        following = next(chunks, None)
-        if first and following is None and len(pending) < 2:
-            raise LogFormatError(f"{path}: the log has only {len(pending)} sample; the observer needs at least "
-                                 "two (it integrates over time)")
-        first = False
-        yield log
-        pending = following
-    checks.finish()
+    keep = set(wanted)
+    chunks = reader.chunks(chunk_size, [c for c in reader.names if c in keep], tolerate)
+    try:  # the reader is closed on every way out (a bad line, the consumer stopping), not at exit
+        pending = next(chunks, None)
+        if pending is None:
+            raise LogFormatError(f"{path}: no data rows (only a header)")
+        first = True
+        while pending is not None:
+            log = checks.log(pending)  # before reading on: the first bad line is the one named
+            following = next(chunks, None)
+            if first and following is None and len(pending) < 2:
+                raise LogFormatError(f"{path}: the log has only {len(pending)} sample; the observer needs at "
+                                     "least two (it integrates over time)")
+            first = False
+            yield log
+            pending = following
+        checks.finish()
+    finally:
+        chunks.close()
+        reader.close()
 
 
 class _Checks:

@@ -22,7 +22,7 @@ import shutil
 import tempfile
 import warnings
 from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -168,7 +168,7 @@ class TableReader:
         self._data_offset = pos + len(text) + (0 if end < 0 else 1)
 
     def chunks(self, chunk_rows: int = 65536, columns: Sequence[str] | None = None,
-               tolerate: bool = False, text: Sequence[str] = ()) -> Iterator[Chunk]:
+               tolerate: bool = False, text: Sequence[str] = ()) -> Generator[Chunk, None, None]:
         """The table's rows in chunks of ``chunk_rows`` (the last one: the rest).
 
         Args:
@@ -187,17 +187,20 @@ class TableReader:
             parts = self._csv_chunks(wanted, tolerate, text)
         held: list[Chunk] = []
         count = 0
-        for part in parts:  # re-cut to exactly chunk_rows (the last chunk: the rest)
-            held.append(part)
-            count += len(part)
-            while count >= chunk_rows:
-                whole = _join(held)
-                yield whole.rows(slice(0, chunk_rows))
-                held, count = [whole.rows(slice(chunk_rows, None))], count - chunk_rows
-        if count:
-            yield _join(held)
+        try:
+            for part in parts:  # re-cut to exactly chunk_rows (the last chunk: the rest)
+                held.append(part)
+                count += len(part)
+                while count >= chunk_rows:
+                    whole = _join(held)
+                    yield whole.rows(slice(0, chunk_rows))
+                    held, count = [whole.rows(slice(chunk_rows, None))], count - chunk_rows
+            if count:
+                yield _join(held)
+        finally:  # the file and PyArrow's reader released as soon as the consumer stops
+            parts.close()
 
-    def _parquet_chunks(self, chunk_rows: int, wanted: list[str], text: list[str]) -> Iterator[Chunk]:
+    def _parquet_chunks(self, chunk_rows: int, wanted: list[str], text: list[str]) -> Generator[Chunk, None, None]:
         import pyarrow as pa
         schema = self._parquet.schema_arrow
         for name in wanted:
@@ -239,7 +242,7 @@ class TableReader:
                                      "is not a number") from None
         return out
 
-    def _csv_chunks(self, wanted: list[str], tolerate: bool, text: list[str]) -> Iterator[Chunk]:
+    def _csv_chunks(self, wanted: list[str], tolerate: bool, text: list[str]) -> Generator[Chunk, None, None]:
         import pyarrow as pa
         import pyarrow.csv as pacsv
         read = pacsv.ReadOptions(column_names=self.names, block_size=1 << 22)
