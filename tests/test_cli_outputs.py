@@ -258,7 +258,8 @@ def test_progress_bars_show_a_total_and_work_without_a_width(tmp_path: Path) -> 
     os.close(main_fd)
     assert run.wait(timeout=120) == 0
     text = said.decode(errors="replace")
-    assert re.search(r"samples: +\d+%\|.*\|.*/20\.0k \[\d\d:\d\d<\d\d:\d\d", text), text[-500:]
+    # done/total [elapsed<left] (the time left is "?" until the first update, 0.5 s in)
+    assert re.search(r"samples: +\d+%\|.*\|.*/20\.0k \[\d\d:\d\d<(\?|\d\d:\d\d)", text), text[-500:]
 
 
 @pytest.mark.slow
