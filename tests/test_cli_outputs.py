@@ -108,6 +108,8 @@ def test_no_input_is_overwritten_whichever_option_names_it(log: Path, tmp_path: 
     config2.write_text('robot = "lwr4"\n')
     assert main(["--config", str(config2), "residual", str(log), "--out", str(config2)]) == 1
     assert f"output {config2} is the input {config2}" in one_line(capsys)
+    assert main(["--config", str(config2), "simulate", "push", "--out", str(config2)]) == 1
+    assert f"output {config2} is the input {config2}" in one_line(capsys)
     assert config2.read_text() == 'robot = "lwr4"\n' and toml_csv.exists()
 
 

@@ -46,7 +46,8 @@ def add_robot(parser: argparse.ArgumentParser, default: str | None = None) -> No
     names = "lwr4, planar3r; with example-robot-data: panda, ur5, ur10, xarm7, kinova; see 'vfsensor robots'"
     parser.add_argument("--robot", default=None if default is None else RobotSource(default), action=_RobotOption,
                         help=f"robot name ({names}; any case) or path to a URDF or xacro file"
-                             + (f" (default: {default})" if default else " (required)"))
+                             + (f" (default: {default})" if default else
+                                " (required, unless the log is a bag that carries its /robot_description)"))
     parser.add_argument("--package-dir", default=[], action=_RobotOption, metavar="DIR",
                         help="folder holding the packages of package:// mesh URIs (repeatable; also searched: "
                              "ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and the folders above the URDF)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vfsensor.cli.common import add_robot, check_writable, load_robot, output_kind
+from vfsensor.cli.common import add_robot, check_writable, inputs, load_robot, output_kind
 from vfsensor.errors import InputError
 
 
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from vfsensor._checks import scalar
-    from vfsensor.io.table import write_table
+    from vfsensor.io.table import refuse_overwriting_inputs, write_table
     from vfsensor.sim.scenarios import RECORDINGS, SCENARIOS, record_touches, scenario
     from vfsensor.sim.world import SensorNoise
 
@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> None:
             raise InputError(f"--out {args.out}: a recording is a folder, and a file of that name exists")
     elif args.scenario in SCENARIOS:
         output_kind(args.out, bag=False)
+        refuse_overwriting_inputs(args.out, inputs(args))  # the URDF, the --config file
     if args.payload is not None:
         raise InputError("--payload describes a load the real robot carries: the simulated robot has none")
     robot = load_robot(args)
