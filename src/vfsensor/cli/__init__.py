@@ -89,18 +89,16 @@ def _notes(verbose: bool) -> Iterator[None]:
 def _run(args: argparse.Namespace) -> int:
     """Run the parsed command: its errors as one line and an exit status."""
 
-    default_show = warnings.showwarning
-
     def show(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
-        if issubclass(category, VfsensorWarning):  # one line, like the errors, above any progress bar
-            line = f"vfsensor {args.command}: warning: {one_line(str(message))}"
-            tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
-            if tqdm is not None:
-                tqdm.tqdm.write(line, file=sys.stderr)
-            else:
-                print(line, file=sys.stderr)
+        # one line, like the errors, above any progress bar; another library's warning (NumPy's
+        # overflow, say) too, named by its kind, without Python's file and source lines
+        kind = "" if issubclass(category, VfsensorWarning) else f"{category.__name__}: "
+        line = f"vfsensor {args.command}: warning: {kind}{one_line(str(message))}"
+        tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
+        if tqdm is not None:
+            tqdm.tqdm.write(line, file=sys.stderr)
         else:
-            default_show(message, category, *rest, **kw)
+            print(line, file=sys.stderr)
 
     previous: dict[int, Any] = {}
     try:  # a termination unwinds as an interrupt does: no temporary output is left behind

@@ -7,7 +7,9 @@ column that is not a number. Parquet is read by record batches. Both are re-cut 
 of the rows asked for, so memory is a chunk or two whatever the file's length.
 
 Writing goes to a temporary file in the target's folder that replaces the target only when
-the table is complete; an output that is one of the run's inputs is refused.
+the table is complete; an output that is one of the run's inputs is refused. The temporary
+file's name carries the writer's process id, so that the next run to the same target removes
+what a killed run (SIGKILL, a power cut) left behind (``remove_stale``).
 """
 
 from __future__ import annotations
