@@ -223,22 +223,27 @@ def _start_writing(log: Path, out: Path) -> subprocess.Popen[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGQUIT"])
+@pytest.mark.parametrize("out", ["prev.csv", "prevbag"])
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGQUIT", "SIGINT"])
 def test_a_terminated_run_leaves_no_temporary_and_the_previous_output(long_log: Path, tmp_path: Path,
-                                                                       name: str) -> None:
+                                                                       name: str, out: str) -> None:
     """SIGTERM (a supervisor stopping the job), SIGHUP (the terminal closed) and SIGQUIT
     (Ctrl-\\) unwind as Ctrl-C does: one line, the previous output as it was and no temporary
-    file beside it; exit status 128 + the signal, as the shell reports a terminated job."""
+    file or folder beside it, even when the signal lands as the writer opens; exit status
+    128 + the signal, as the shell reports a terminated job."""
     import signal
 
     signum = getattr(signal, name)
-    (tmp_path / "prev.csv").write_text("previous\n")
-    run = _start_writing(long_log, tmp_path / "prev.csv")
+    if out.endswith(".csv"):
+        (tmp_path / out).write_text("previous\n")
+    run = _start_writing(long_log, tmp_path / out)
     run.send_signal(signum)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 128 + signum and err.strip().splitlines() == [f"vfsensor estimate: terminated ({name})"]
-    assert (tmp_path / "prev.csv").read_text() == "previous\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["prev.csv"]
+    said = "interrupted" if name == "SIGINT" else f"terminated ({name})"
+    assert run.returncode == 128 + signum and err.strip().splitlines() == [f"vfsensor estimate: {said}"]
+    if out.endswith(".csv"):
+        assert (tmp_path / out).read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ([out] if out.endswith(".csv") else [])
 
 
 @pytest.mark.slow

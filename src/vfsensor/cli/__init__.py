@@ -11,6 +11,7 @@ import signal
 import sys
 import warnings
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any, NoReturn
 
 from vfsensor.errors import VfsensorError, VfsensorWarning
@@ -112,16 +113,17 @@ def _run(args: argparse.Namespace) -> int:
             warnings.showwarning = show
             args.run(args)
     except VfsensorError as exc:
-        return _fail(args.command, str(exc), exc)
+        return _fail(args.command, str(exc), exc, args)
     except BrokenPipeError as exc:  # the reader went away (``| head``): nothing more to say
         _release(exc)
         sys.stderr.close()
         return 0
     except OSError as exc:
-        return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), exc)
+        return _fail(args.command, f"{exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), exc, args)
     except KeyboardInterrupt as exc:  # the shell's statuses: 128 + the signal's number
         signum = exc.signum if isinstance(exc, _Terminated) else signal.SIGINT
         _release(exc)
+        _remove_own_temporaries(args)
         what = "interrupted" if signum == signal.SIGINT else f"terminated ({signal.Signals(signum).name})"
         print(f"vfsensor {args.command}: {what}", file=sys.stderr)
         return 128 + signum
@@ -130,7 +132,7 @@ def _run(args: argparse.Namespace) -> int:
         if mujoco is None or not isinstance(exc, mujoco.FatalError):
             raise
         return _fail(args.command, f"MuJoCo: {exc} (headless rendering needs Mesa's EGL: 'make system' installs "
-                                   f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)", exc)
+                                   f"it; MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} chooses the backend)", exc, args)
     finally:
         for signum, handler in previous.items():  # (None: set outside Python, cannot be put back: the default)
             signal.signal(signum, signal.SIG_DFL if handler is None else handler)
@@ -166,6 +168,16 @@ def one_line(message: str) -> str:
     return " | ".join(lines) if lines else message.strip()
 
 
+def _remove_own_temporaries(args: argparse.Namespace) -> None:
+    """Remove what this run began writing for its output and left (see ``remove_own``)."""
+    out = getattr(args, "out", None)
+    if isinstance(out, str) and out.strip():
+        from vfsensor.io.table import remove_own
+
+        remove_own(Path(out).resolve())  # (a bag's writer works beside the resolved path)
+        remove_own(out)
+
+
 def _release(exc: BaseException) -> None:
     """Finish the readers and writers the failed run left open (the frames of ``exc``'s
     traceback hold their generators) while the interpreter is whole: a native reader thread
@@ -180,11 +192,14 @@ def _release(exc: BaseException) -> None:
     gc.collect()
 
 
-def _fail(command: str, message: str, exc: BaseException | None = None) -> int:
+def _fail(command: str, message: str, exc: BaseException | None = None,
+          args: argparse.Namespace | None = None) -> int:
     """Print one error line (after clearing any progress bar left on the terminal) and
     release what the failed run held (see ``_release``)."""
     if exc is not None:
         _release(exc)
+    if args is not None:
+        _remove_own_temporaries(args)
     tqdm = sys.modules.get("tqdm")  # loaded only if a bar was shown
     for bar in list(getattr(tqdm.tqdm, "_instances", []) if tqdm is not None else []):
         bar.close()

@@ -598,6 +598,21 @@ def remove_stale(path: str | Path) -> list[Path]:
     return removed
 
 
+def remove_own(path: str | Path) -> None:
+    """Remove the temporary outputs this process left beside ``path``: a signal that lands
+    while a writer opens (between creating its temporary file or folder and entering its
+    ``with`` block) leaves one that the writer's own clean-up never saw."""
+    path = Path(path)
+    prefix = temporary_prefix(path)
+    with contextlib.suppress(OSError):
+        for entry in path.parent.iterdir():
+            if entry.name.startswith(prefix):
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry, ignore_errors=True)
+                else:
+                    entry.unlink()
+
+
 def _alive(pid: int) -> bool:
     """Whether process ``pid`` exists (signal 0 checks without sending anything)."""
     try:
