@@ -102,11 +102,14 @@ class RobotModel:
         dirs = [package_dirs] if isinstance(package_dirs, (str, Path)) else list(package_dirs)
         root, problems = description.parse(path, dirs)
         text, continuous = description.pinocchio_text(root)
-        try:
-            full = pin.buildModelFromXML(text)
-            geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
+        try:  # urdfdom and assimp print their own lines on a bad file: captured, the error says it once
+            with description.native_stderr() as said:
+                full = pin.buildModelFromXML(text)
+                geometry = pin.buildGeomFromUrdfString(full, text, pin.GeometryType.COLLISION)
         except (ValueError, RuntimeError) as exc:
-            raise ModelError(f"cannot load URDF {path}: {str(exc).splitlines()[0]}") from exc
+            raise ModelError(description.load_error(path, root, exc, said)) from exc
+        for line in said:  # what the native parsers said of a file they loaded: a note (--verbose)
+            log.info("vfsensor: %s: %s", path.name, line)
         self.urdf_path, self.name, self._root = path, full.name, root
         self.locked = self._locks(full, root, dict(lock or {}), path)
         ids = [full.getJointId(name) for name in self.locked]
@@ -118,11 +121,14 @@ class RobotModel:
         self.pin, self.geometry_model = (pin.buildReducedModel(full, geometry, ids, reference) if ids
                                          else (full, geometry))
         asked = dict(lock or {})
-        for what, names in (("as asked", [k for k in self.locked if k in asked]),
-                            ("not joints of the arm", [k for k in self.locked if k not in asked])):
+        # the joints off the arm (a gripper's fingers) are locked on every load: a note, not a
+        # warning (the command line shows it with --verbose; 'vfsensor robots' lists them)
+        for what, names, level in (("as asked", [k for k in self.locked if k in asked], logging.WARNING),
+                                   ("not joints of the arm", [k for k in self.locked if k not in asked],
+                                    logging.INFO)):
             if names:
-                log.warning("vfsensor: %s: locked %s (%s)", self.name,
-                            ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
+                log.log(level, "vfsensor: %s: locked %s (%s)", self.name,
+                        ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
         self.n: int = self.pin.nq
         self.joint_names = [self.pin.names[j] for j in range(1, self.n + 1)]
         self.link_names = [self._body_frame_name(j) for j in range(self.n + 1)]

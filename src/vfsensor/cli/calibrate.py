@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vfsensor.cli.common import add_robot
+from vfsensor.cli.common import add_robot, inputs, load_robot
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,12 +40,11 @@ def run(args: argparse.Namespace) -> None:
     from vfsensor.calibration import calibrate
     from vfsensor.io.log import read_log
     from vfsensor.io.table import refuse_overwriting_inputs
-    from vfsensor.model import RobotModel
 
-    robot = RobotModel.load(args.robot)
     gain = scalar(args.gain, "--gain [1/s]", 0.0, strict=True)
     rate = scalar(args.false_alarms, "--false-alarms [1/h]", 0.0, strict=True)
-    refuse_overwriting_inputs(args.out, [args.log])
+    refuse_overwriting_inputs(args.out, inputs(args))
+    robot = load_robot(args)
     log = read_log(args.log, robot, use_dq=not args.no_dq, joint_states=args.joint_states, extra=False)
     cal = calibrate(robot, log.t, log.q, None if args.no_dq else log.dq, log.tau, torque=args.torque,
                     links=not args.no_links, gain=gain, recording=Path(args.log).name, false_alarm_rate=rate,

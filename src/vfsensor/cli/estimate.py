@@ -6,12 +6,22 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from vfsensor.cli.common import add_observer, add_robot, floats, make_sensor, per_joint, run_to_table
+from vfsensor.cli.common import (
+    add_observer,
+    add_robot,
+    floats,
+    load_robot,
+    make_sensor,
+    per_joint,
+    prepare_output,
+    run_to_table,
+)
 from vfsensor.errors import InputError
 
 if TYPE_CHECKING:
     from vfsensor.model import RobotModel
 
+MAX_REACH = 100.0  # [m] from the base: farther is no point on an arm (a unit or a typo)
 MODES = ("norm", "joint")  # ContactDetector's modes (kept here: the parser imports nothing heavy)
 
 
@@ -66,7 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="remove the residual bias measured over the first SECONDS of the log (robot at rest, "
                         "untouched), from detection and forces alike")
     p.add_argument("--out", required=True,
-                   help="output: .csv or .parquet table, or a ROS 2 bag folder (MCAP) for any other path")
+                   help="output: a .csv or .parquet table, or a ROS 2 bag (MCAP) folder: a name without a suffix")
     p.set_defaults(run=run)
 
 
@@ -80,6 +90,9 @@ def parse_contact(text: str, robot: RobotModel) -> tuple[int, Any]:
     point = floats(coords, f"--contact {text!r} point")
     if point.shape != (3,) or not np.all(np.isfinite(point)):
         raise InputError(f"--contact point must be three finite numbers X,Y,Z [m], got {coords!r}")
+    if np.max(np.abs(point)) > MAX_REACH:  # (1e308 overflows the geometry; no arm is that large)
+        raise InputError(f"--contact point {coords!r} is over {MAX_REACH:g} m from the base: a point on the robot is "
+                         "nearer (base-frame coordinates in metres)")
     return robot.link_index(link.strip()), point
 
 
@@ -89,9 +102,9 @@ def run(args: argparse.Namespace) -> None:
     from vfsensor._checks import scalar
     from vfsensor.cli.common import load_calibration
     from vfsensor.detection import ContactDetector
-    from vfsensor.model import RobotModel
 
-    robot = RobotModel.load(args.robot)
+    prepare_output(args)
+    robot = load_robot(args)
     calibration = load_calibration(args, robot)
     contacts = [parse_contact(c, robot) for c in args.contact]
     std = None if args.residual_std is None else per_joint(args.residual_std, "--residual-std", robot.n)

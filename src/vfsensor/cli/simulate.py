@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from vfsensor.cli.common import add_robot, load_robot
+from vfsensor.cli.common import add_robot, check_writable, inputs, load_robot, output_kind
 from vfsensor.errors import InputError
 
 
@@ -15,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "is exactly the model.")
     p.add_argument("scenario", help="a scenario name, or 'list' to print them with what each does")
     p.add_argument("--out", help="output log (CSV or Parquet), or folder for the recording scenarios")
-    add_robot(p)
+    add_robot(p, default="lwr4")
     p.add_argument("--link", default=None, help="the pushed link of 'push' (index or name; default 4)")
     p.add_argument("--duration", type=float, default=None,
                    help="seconds to simulate (default: the scenario's; touch recordings round up to whole "
@@ -38,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from vfsensor._checks import scalar
-    from vfsensor.io.table import write_table
+    from vfsensor.io.table import refuse_overwriting_inputs, write_table
     from vfsensor.sim.scenarios import RECORDINGS, SCENARIOS, record_touches, scenario
     from vfsensor.sim.world import SensorNoise
 
@@ -54,6 +55,13 @@ def run(args: argparse.Namespace) -> None:
         raise InputError(f"--duration must be at least 0.002 s (two samples at 1 kHz), got {args.duration}")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
+    if args.scenario in RECORDINGS:
+        check_writable(args.out, "--out")
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise InputError(f"--out {args.out}: a recording is a folder, and a file of that name exists")
+    elif args.scenario in SCENARIOS:
+        output_kind(args.out, bag=False)
+        refuse_overwriting_inputs(args.out, inputs(args))  # the URDF, the --config file
     if args.payload is not None:
         raise InputError("--payload describes a load the real robot carries: the simulated robot has none")
     robot = load_robot(args)
@@ -80,6 +88,6 @@ def run(args: argparse.Namespace) -> None:
     recording = chosen.run(args.duration or chosen.duration, noise, True, robot, imperfect=imperfect,
                            motion_seed=args.motion, **extra)
     write_table(args.out, recording.columns())
-    print(f"wrote {len(recording.t)} samples to {args.out}")
+    print(f"wrote {len(recording.t)} samples of robot {args.robot} to {args.out}")
     if imperfect is not None:
         print(f"wrote the true robot's differences to {imperfect.save(f'{args.out}.imperfect.toml')}")

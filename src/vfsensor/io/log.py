@@ -43,6 +43,7 @@ FAR_BEYOND = 1.5  # x the limit: warned about
 NO_LIMIT_DQ, NO_LIMIT_TAU = 1e3, 1e5  # [rad/s], [Nm]: impossible when the URDF gives no limit
 MIN_RATE = 100.0  # [Hz]: slower logs are warned about (the observer's Euler step degrades)
 GAP = 5.0  # x the median sample period: a time gap
+RATE_SLACK = 1.001  # a median period this much over 1 / MIN_RATE is a slow log (jitter of a 100 Hz one is not)
 
 
 @dataclass
@@ -119,6 +120,7 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
 
         robot = RobotModel.load(robot)
     if is_bag(path):
+        check_bag_path(Path(path))
         try:
             from vfsensor.io.bag import iter_bag  # type: ignore[import-not-found,unused-ignore]
         except ImportError as exc:
@@ -127,6 +129,42 @@ def iter_log(path: str | Path, robot: RobotModel, *, chunk_size: int = 65536, us
         return iter_bag(path, robot, topic=joint_states, chunk_size=chunk_size,  # type: ignore[no-any-return]
                         tolerate_faults=tolerate_faults, use_dq=use_dq)
     return _iter_table(Path(path), robot, chunk_size, use_dq, tolerate_faults, extra)
+
+
+MAGIC = {b"\x89MCAP": ".mcap", b"SQLite format 3\x00": ".db3", b"#ROSBAG": ".bag"}  # file starts by format
+FORMATS = {".mcap": "an MCAP file (ROS 2)", ".db3": "a SQLite3 bag (ROS 2)", ".bag": "a ROS 1 bag"}
+
+
+def check_bag_path(path: Path) -> None:
+    """LogFormatError saying what ``path`` is when it cannot be the bag it looks like: a
+    folder without ``metadata.yaml`` (a ROS 2 bag folder has one), or a file whose content is
+    not what its suffix says (an MCAP file renamed ``.bag``, say)."""
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return
+        inside = sorted(p.name for p in path.iterdir() if p.suffix.lower() in (*BAG_SUFFIXES, ".csv", ".parquet"))
+        hint = f"; give one of its files instead ({', '.join(inside[:3])})" if inside else ""
+        raise LogFormatError(f"cannot read bag {path}: a folder without metadata.yaml is not a ROS 2 bag folder (a "
+                             f"bag folder holds metadata.yaml beside its .mcap or .db3 files){hint}")
+    if not path.is_file():
+        return  # the reader names a missing bag
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(16)
+    except OSError:
+        return
+    if not head:
+        raise LogFormatError(f"cannot read bag {path}: the file is empty")
+    found = next((suffix for magic, suffix in MAGIC.items() if head.startswith(magic)), None)
+    named = path.suffix.lower()
+    if found == named:
+        return
+    if found is not None:
+        raise LogFormatError(f"cannot read bag {path}: named {named} but it is {FORMATS[found]}: rename it "
+                             f"{path.stem}{found}")
+    raise LogFormatError(f"cannot read bag {path}: not {FORMATS.get(named, 'a bag')} (its first bytes are "
+                         f"{head[:8]!r}); a log is a .csv or .parquet table or a ROS bag (.mcap, .db3, .bag or a "
+                         "bag folder)")
 
 
 def read_log(path: str | Path, robot: RobotModel | int | None = None, **options: Any) -> Log:
@@ -234,21 +272,26 @@ def _iter_table(path: Path, robot: RobotModel | int | None, chunk_size: int, use
         layout.extra = []
     checks = _Checks(path, reader.unit, robot, layout, tolerate)
     wanted = ["t", *layout.q, *(layout.dq or ()), *layout.tau, *layout.extra]
-    chunks = reader.chunks(chunk_size, [c for c in reader.names if c in wanted], tolerate)
-    pending = next(chunks, None)
-    if pending is None:
-        raise LogFormatError(f"{path}: no data rows (only a header)")
-    first = True
-    while pending is not None:
-        log = checks.log(pending)  # before reading on: the first bad line is the one named
-        following = next(chunks, None)
-        if first and following is None and len(pending) < 2:
-            raise LogFormatError(f"{path}: the log has only {len(pending)} sample; the observer needs at least "
-                                 "two (it integrates over time)")
-        first = False
-        yield log
-        pending = following
-    checks.finish()
+    keep = set(wanted)
+    chunks = reader.chunks(chunk_size, [c for c in reader.names if c in keep], tolerate)
+    try:  # the reader is closed on every way out (a bad line, the consumer stopping), not at exit
+        pending = next(chunks, None)
+        if pending is None:
+            raise LogFormatError(f"{path}: no data rows (only a header)")
+        first = True
+        while pending is not None:
+            log = checks.log(pending)  # before reading on: the first bad line is the one named
+            following = next(chunks, None)
+            if first and following is None and len(pending) < 2:
+                raise LogFormatError(f"{path}: the log has only {len(pending)} sample; the observer needs at "
+                                     "least two (it integrates over time)")
+            first = False
+            yield log
+            pending = following
+        checks.finish()
+    finally:
+        chunks.close()
+        reader.close()
 
 
 class _Checks:
@@ -264,6 +307,8 @@ class _Checks:
         self.good = 0
         self.first_fault: str | None = None
         self.dq_checked = False
+        self.gaps = 0  # time gaps seen, the largest [s] and where it is
+        self.largest_gap: tuple[float, str] = (0.0, "")
 
     def warn(self, kind: str, message: str) -> None:
         if kind not in self.warned:
@@ -387,15 +432,17 @@ class _Checks:
         dt = np.diff(np.concatenate([[] if self.t_last is None else [self.t_last], tg]))
         if self.period is None and dt.size:
             self.period = float(_median(dt))
-            if self.period > 1.0 / MIN_RATE:
-                self.warn("rate", f"the sample rate is {1 / self.period:.3g} Hz, under {MIN_RATE:g} Hz: the "
-                                  "observer's discretisation error grows with the sample period")
+            if self.period > RATE_SLACK / MIN_RATE:  # (a 100 Hz log's jitter is not a slow log)
+                self.warn("rate", f"the sample rate is {1 / self.period:.4g} Hz, slower than the {MIN_RATE:g} Hz "
+                                  "the observer is made for: its discretisation error grows with the sample period")
         if self.period is not None and dt.size:
             gap = np.flatnonzero(dt > GAP * self.period)
-            if gap.size:
-                k = int(gap[0]) + (1 if self.t_last is None else 0)
-                self.warn("gap", f"{self.at(chunk, int(good[k]))}: a time gap of {dt[gap[0]]:.4g} s (sample period "
-                                 f"{self.period:.3g} s): the residual is not reliable across it")
+            if gap.size:  # counted over the whole file, warned about at its end
+                self.gaps += int(gap.size)
+                i = int(gap[np.argmax(dt[gap])])
+                if dt[i] > self.largest_gap[0]:
+                    k = i + (1 if self.t_last is None else 0)
+                    self.largest_gap = (float(dt[i]), self.at(chunk, int(good[k])))
             if "float32" not in self.warned and self._float32(tg) and dt.size > 1 and np.ptp(dt) > 0:
                 res = float(np.spacing(np.float32(np.max(np.abs(tg)))))
                 if res > 0.01 * self.period:
@@ -433,6 +480,11 @@ class _Checks:
                             "units and order, or let vfsensor derive velocities from q (--no-dq)")
 
     def finish(self) -> None:
+        if self.gaps:
+            size, where = self.largest_gap
+            what = "a time gap" if self.gaps == 1 else f"{self.gaps} time gaps"
+            self.warn("gap", f"{what} over {GAP:g} sample periods ({self.period:.3g} s), the largest {size:.4g} s at "
+                             f"{where}: the residual is not reliable across {'it' if self.gaps == 1 else 'them'}")
         if self.good < 2:
             raise LogFormatError(f"{self.path}: fewer than two usable samples"
                                  + (f"; the first fault: {self.first_fault}" if self.first_fault else ""))
