@@ -108,9 +108,10 @@ def push(duration: float, noise: SensorNoise | None = None, progress: bool = Fal
 
 
 def push_link4(duration: float, noise: SensorNoise | None = None, progress: bool = False,
-               robot: str | RobotModel = "lwr4", link: int | str = PUSH_LINK) -> Recording:
+               robot: str | RobotModel = "lwr4", link: int | str = PUSH_LINK, imperfect: Imperfections | None = None,
+               motion_seed: int | None = None) -> Recording:
     """The LWR (or ``robot``) moving while a constant 20 N force pushes on link 4 from t = 1 s."""
-    return push(duration, noise, progress, robot, link)
+    return push(duration, noise, progress, robot, link, imperfect, motion_seed)
 
 
 def free_motion(duration: float, noise: SensorNoise | None = None, progress: bool = False,
