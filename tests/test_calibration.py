@@ -133,7 +133,7 @@ def test_the_envelope_follows_the_filtered_acceleration_as_the_detector_does(lwr
     expected = cal.thresholds(dq, filtered_acceleration(t, dq, cal.gain))
     for k in range(len(t)):
         detector.step(float(t[k]), np.zeros(cal.n), dq=dq[k])
-        np.testing.assert_allclose(detector._now, expected[k], rtol=1e-9)
+        np.testing.assert_allclose(detector.thresholds_now(), expected[k], rtol=1e-9)
 
 
 def test_calibrate_command_writes_a_file_that_estimate_uses(lwr4: RobotModel, tmp_path: Path) -> None:

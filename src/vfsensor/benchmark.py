@@ -15,11 +15,15 @@ dynamics, a force of 20 N applied where there is a contact):
     tick_residual      the contact located from the residual alone (no camera); also the
                        first contact tick and the relocation ticks
     tick_two_contacts  two known points
+    tick_calibrated    as tick_no_contact, with a calibration (friction, offsets, thresholds
+                       that follow the motion); tick_calibrated_contact: as tick_contact
 
 each with its median and 99th percentile [us] and its ratio to the floor; the residual tick's
 maximum beside that of a fixed computation of the same median length (sized on the ticks
 just before the end of the first tenth), timed as often in the same moments, after each block of ticks
-(``host_max_us``: what the host's interruptions alone add to a call). Offline: samples
+(``host_max_us``: what the host's interruptions alone add to a call); ``calibrated_cost``
+and ``calibrated_contact_cost``: each calibrated tick's floor ratio over its uncalibrated
+twin's. Calibration: seconds to fit a minute of 1 kHz free motion. Offline: samples
 per second and peak memory of ``vfsensor residual`` and ``vfsensor estimate`` (one known
 contact) over a simulated-signal log of ``offline_minutes``. Perception: milliseconds per
 640x480 frame of the self-filter and human extraction on the LWR and the Panda (meshes),
@@ -191,6 +195,16 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     two.attach(3, state0.to_world(3, other))
     cases["two_contacts"] = (two, touched, None)
     cases["residual"] = (VirtualForceSensor(robot, gain=100.0), touched, None)
+    # a calibration's observer (friction, offsets, torque scale) and detector (thresholds that
+    # follow the motion): the same ticks dearer by what they compute
+    calibration = _calibration(robot)
+    # the torques the calibrated robot measures on the same motion (and under the same force)
+    measured = (motion(calibration.model(robot), ticks)[3] + calibration.friction().torque(dq)) \
+        / calibration.torque_scale
+    cases["calibrated"] = (VirtualForceSensor(robot, gain=100.0, calibration=calibration), measured, None)
+    calibrated = VirtualForceSensor(robot, gain=100.0, calibration=calibration)
+    calibrated.attach(5, state0.to_world(5, local))
+    cases["calibrated_contact"] = (calibrated, measured + (touched - tau) / calibration.torque_scale, None)
     host: list[float] = []  # beside the residual-located ticks
     for name, (sensor, torques, hands) in cases.items():
         times, case_floor = run(sensor, torques, hands, host if name == "residual" else None)
@@ -202,7 +216,49 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     floor_us, floor_p99 = _stats(floor)
     out = {"floor_us": floor_us, "floor_p99_us": floor_p99} | out
     out["tick_ratio"] = out["tick_no_contact_ratio"]
+    # each calibrated tick's ratio to its uncalibrated twin's, both against their own floors
+    out["calibrated_cost"] = out["tick_calibrated_ratio"] / out["tick_no_contact_ratio"]
+    out["calibrated_contact_cost"] = out["tick_calibrated_contact_ratio"] / out["tick_contact_ratio"]
     return out
+
+
+def _calibration(robot: RobotModel) -> Any:
+    """A calibration of an imperfect LWR from 10 s of its free motion (the speed, not the fit,
+    is what the ticks measure; its gain is the benchmark's)."""
+    import warnings
+
+    from vfsensor.calibration import calibrate
+    from vfsensor.sim.imperfect import Imperfections
+    from vfsensor.sim.scenarios import free_motion
+    from vfsensor.sim.world import SensorNoise
+
+    rec = free_motion(10.0, SensorNoise.realistic(1), robot=robot, imperfect=Imperfections.draw(robot, 1),
+                      motion_seed=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (10 s: the short recording's notice)
+        return calibrate(robot, rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau"), gain=100.0)
+
+
+def calibration_figures(seconds: float = 60.0) -> dict[str, Any]:
+    """Time [s] to calibrate from a recording of ``seconds`` of an imperfect LWR's free motion
+    at 1 kHz (the fit and the thresholds' run over it), and the fit's own figure: the
+    held-out residual RMS after over before (largest joint)."""
+    import warnings
+
+    from vfsensor.calibration import calibrate
+    from vfsensor.sim.imperfect import Imperfections
+    from vfsensor.sim.scenarios import free_motion
+    from vfsensor.sim.world import SensorNoise
+
+    robot = RobotModel("lwr4")
+    rec = free_motion(seconds, SensorNoise.realistic(2), robot=robot, imperfect=Imperfections.draw(robot, 2),
+                      motion_seed=2)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cal = calibrate(robot, rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau"))
+    return {"calibrate_s": time.perf_counter() - t0, "calibrate_minutes": seconds / 60.0,
+            "calibrate_rms_ratio": float(np.max(cal.rms_after / cal.rms_before))}
 
 
 # the command line in a child that prints its own peak resident memory [MB] last (a child's
@@ -360,13 +416,14 @@ def perception_figures(frames: int = 30, seed: int = 0, progress: bool = False) 
 
 def run_benchmark(frames: int = 30, ticks: int = 3000, offline_minutes: float = 10.0, seed: int = 0,
                   progress: bool = False) -> dict[str, Any]:
-    """Ticks, offline runs and perception, in that order (see the module doc)."""
+    """Ticks, a one-minute calibration, offline runs and perception, in that order (see the
+    module doc)."""
     for name, value in (("frames", frames), ("ticks", ticks)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise InputError(f"{name} must be a positive integer, got {value!r}")
     if not offline_minutes >= 0:
         raise InputError(f"offline minutes must be >= 0, got {offline_minutes}")
-    out = tick_figures(ticks)
+    out = tick_figures(ticks) | calibration_figures()
     if offline_minutes > 0:
         out |= offline_figures(offline_minutes)
     return out | perception_figures(frames, seed, progress)

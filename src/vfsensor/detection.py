@@ -58,7 +58,8 @@ class Envelope:
     """Per-joint detection thresholds that follow the motion (from a calibration):
     ``a + b |dq| + c |ddq| + stiction (1 - |tanh(dq / smoothing)|)`` [Nm], where ddq is the
     backward difference of dq low-passed at the observer's pole exp(-rate dt), as the model
-    error reaches the residual.
+    error reaches the residual. A contact ends when the residual falls below the stiction's
+    part plus ``release_ratio`` times the rest (stiction holds what a push leaves behind).
 
     Attributes:
         a: (n,) [Nm]; b: (n,) [Nm s/rad]; c: (n,) [Nm s^2/rad]; stiction: (n,) [Nm] (the
@@ -164,6 +165,11 @@ class ContactDetector:
         self._dq_prev: Array | None = None
         self._ddq = np.zeros(self.n)  # the envelope's low-passed acceleration [rad/s^2]
         self._now = self.threshold  # this tick's joint thresholds (the envelope's, with one)
+        self._stale = False  # whether the envelope's thresholds wait for this tick's velocities
+        self._env_dt, self._env_pole = np.nan, (0.0, 0.0)
+        if self.envelope is not None:  # its parts: the noise's and the stiction's
+            self._noise, self._stiction = self.envelope.a, self.envelope.stiction
+            self._now = self._noise + self._stiction
 
     def hold(self) -> None:
         """Declare no contact now, whatever the residual (the observer is settling): a
@@ -210,20 +216,42 @@ class ContactDetector:
     def _above(self, r: Array, scale: float) -> bool:
         if self.mode == "norm":
             return float(r @ r) > scale * scale * self._threshold2
-        return bool((np.abs(r) > scale * self._now).any())
+        if self.envelope is None:
+            return bool((np.abs(r) > scale * self._now).any())
+        size = np.abs(r)
+        if (size <= scale * self.envelope.a).all():  # below the least the envelope can be: no need of it
+            return False
+        self.thresholds_now()
+        # the hysteresis scales the noise's part only: at rest, stiction holds any torque
+        # within +-stiction, which a released push may leave behind
+        return bool((size > scale * self._noise + self._stiction).any())
 
     def _follow(self, t: float, dq: Array) -> None:
-        """This tick's envelope thresholds at joint velocities dq [rad/s]."""
+        """Take this tick's joint velocities dq [rad/s] into the envelope's filtered
+        acceleration (its thresholds are computed when a residual needs them)."""
         env = self.envelope
         assert env is not None
         if self._dq_prev is not None and self._t is not None and t > self._t:
             dt = t - self._t
-            a = math.exp(-env.rate * dt)
-            self._ddq = a * self._ddq + ((1.0 - a) / dt) * (dq - self._dq_prev)
+            if not abs(dt - self._env_dt) <= 1e-9 * dt:  # the pole per rate, not per stamp
+                a = math.exp(-env.rate * dt)
+                self._env_dt, self._env_pole = dt, (a, (1.0 - a) / dt)
+            a, b = self._env_pole
+            self._ddq = a * self._ddq + b * (dq - self._dq_prev)
         self._dq_prev = dq
-        speed = np.abs(dq)
-        self._now = env.a + env.b * speed + env.c * np.abs(self._ddq) + env.stiction * (
-            1.0 - np.tanh(speed / env.smoothing))
+        self._stale = True
+
+    def thresholds_now(self) -> Array:
+        """(n,) this tick's joint thresholds [Nm]: the envelope's at the last ``step``'s
+        velocities, else the fixed per-joint ones (mode "joint") or the norm threshold."""
+        env = self.envelope
+        if env is not None and self._stale and self._dq_prev is not None:
+            speed = np.abs(self._dq_prev)
+            self._noise = env.a + env.b * speed + env.c * np.abs(self._ddq)
+            self._stiction = env.stiction * (1.0 - np.tanh(speed / env.smoothing))
+            self._now = self._noise + self._stiction
+            self._stale = False
+        return self._now
 
     @property
     def pending(self) -> bool:
@@ -235,7 +263,7 @@ class ContactDetector:
         """The 1-based most distal link a tared (n,) residual r [Nm] points to (the most
         distal joint with a significant residual), or None when r is all zero."""
         values = np.asarray(r, dtype=float).tolist()  # a few floats: cheaper in Python
-        levels = self._levels if self.envelope is None else (0.5 * self._now).tolist()
+        levels = self._levels if self.envelope is None else (0.5 * self.thresholds_now()).tolist()
         if len(values) != len(levels):
             raise InputError(f"isolate needs the ({len(levels)},) residual, got shape {np.shape(r)}")
         for j in range(len(values) - 1, -1, -1):
