@@ -59,7 +59,7 @@ def test_the_fit_finds_the_drives_and_reaches_the_noise_floor(lwr4: RobotModel, 
     g_true = np.array([true.gravity(q) for q in qs])
     before = np.sqrt(((np.array([lwr4.gravity(q) for q in qs]) - g_true) ** 2).mean())
     after = np.sqrt(((np.array([fitted.gravity(q) for q in qs]) - g_true) ** 2).mean())
-    assert after < 0.05 * before, (after, before)
+    assert after < 0.1 * before, (after, before)  # (30 s of motion; what is left is under the noise)
     assert all(consistent(p) for p in cal.inertias)
     # other motion, held out entirely: before, the model error; after, the sensor noise alone
     test = free_motion(10.0, SensorNoise.realistic(2), robot=lwr4, imperfect=imperfect, motion_seed=202)

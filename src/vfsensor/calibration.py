@@ -47,7 +47,7 @@ from vfsensor.observer import JointFriction, MomentumObserver
 
 Array = NDArray[np.float64]
 FORMAT = 1  # the CAL.toml layout's version
-SMOOTHING = 0.01  # [rad/s] the Coulomb term's tanh velocity
+SMOOTHINGS = tuple(0.005 * 1.5**k for k in range(15))  # [rad/s] the Coulomb tanh velocities tried: 0.005-1.46
 CUTOFF = 10.0  # [Hz] the fit's low-pass: the motion's band, well above an excitation's
 FIT_RATE = 200.0  # [Hz] the fit's samples, at most (the signals are filtered well below)
 HELD_OUT = 0.25  # the last quarter of the recording checks the fit
@@ -79,13 +79,17 @@ class Calibration:
         torque_scale: (n,) factor on the measured torque (1 for torque sensors).
         rotor_inertia: (n,) [kg m^2] added to the inertia matrix's diagonal (0 for sensors).
         gain: the observer gain K_I [1/s] the thresholds were measured with.
-        envelope: (3, n) the residual's spread sigma_j = a_j + b_j |dq_j| + c_j |ddq_j|
-            ([Nm], [Nm s/rad], [Nm s^2/rad]); ddq low-passed at the observer's pole.
+        envelope: (4, n) the residual's spread sigma_j = a_j + b_j |dq_j| + c_j |ddq_j|
+            + d_j (1 - tanh(|dq_j| / smoothing_j)) ([Nm], [Nm s/rad], [Nm s^2/rad], [Nm]); ddq
+            low-passed at the observer's pole; d: the spread that only a joint near rest shows
+            (stiction, which a smooth friction model cannot know).
         sigma: (n,) the threshold's multiple of the spread per joint.
         residual_std: (n,) [Nm] RMS of the calibrated residual in free motion.
         rms_before, rms_after: (n,) [Nm] RMS residual on the held-out part, URDF model
             and calibrated.
         false_alarm_rate: [1/h] the rate the thresholds are set for (Gaussian tail).
+        smoothing: (n,) [rad/s] the Coulomb term's tanh velocity per joint (fitted).
+        notes: what the fit had to do (a link moved to the nearest physical body, say).
     """
 
     robot: str
@@ -106,7 +110,7 @@ class Calibration:
     rms_before: Array
     rms_after: Array
     false_alarm_rate: float = FALSE_ALARMS
-    smoothing: float = SMOOTHING
+    smoothing: Array = field(default_factory=lambda: np.array([0.01]))
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -139,8 +143,8 @@ class Calibration:
 
     def envelope_thresholds(self) -> Envelope:
         """The detection thresholds as a detector's Envelope."""
-        a, b, c = self.sigma * self.envelope
-        return Envelope(a, b, c, self.coulomb.copy(), self.smoothing, self.gain)
+        a, b, c, d = self.sigma * self.envelope
+        return Envelope(a, b, c, d, self.smoothing, self.gain)
 
     def detector(self, **options: Any) -> ContactDetector:
         """A per-joint ContactDetector whose thresholds follow the motion (``options``: its
@@ -151,9 +155,9 @@ class Calibration:
     def thresholds(self, dq: Array, ddq: Array) -> Array:
         """(n,) detection thresholds [Nm] at joint speeds dq [rad/s] and accelerations ddq
         [rad/s^2] (ddq low-passed as ``envelope`` says), for (n,) or (N, n) arrays."""
-        a, b, c = self.envelope
-        stiction = self.coulomb * (1.0 - np.abs(np.tanh(np.asarray(dq) / self.smoothing)))
-        return self.sigma * (a + b * np.abs(dq) + c * np.abs(ddq)) + stiction
+        a, b, c, d = self.envelope
+        rest = 1.0 - np.tanh(np.abs(dq) / self.smoothing)
+        return self.sigma * (a + b * np.abs(dq) + c * np.abs(ddq) + d * rest)
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
@@ -166,13 +170,13 @@ class Calibration:
         header = (f"vfsensor calibration of {self.robot} from {self.recording} ({self.recorded}).\n"
                   "Units: inertias per link [m kg, m*c kg m, Ixx Ixy Iyy Ixz Iyz Izz kg m^2 about the joint frame];\n"
                   "viscous Nm s/rad; coulomb, offset Nm; rotor_inertia kg m^2; gain 1/s; envelope rows a [Nm],\n"
-                  "b [Nm s/rad], c [Nm s^2/rad]; residual_std, rms_* Nm; false_alarm_rate 1/h.\n"
+                  "b [Nm s/rad], c [Nm s^2/rad], d [Nm]; residual_std, rms_* Nm; false_alarm_rate 1/h.\n"
                   + "".join(f"{note}\n" for note in self.notes))
         return write_toml(path, {
             "calibration": {"format": FORMAT, "robot": self.robot, "urdf_sha256": self.urdf_sha256,
                             "recording": self.recording, "recorded": self.recorded, "torque": self.torque},
             "model": {"inertias": arr(self.inertias), "rotor_inertia": arr(self.rotor_inertia)},
-            "drives": {"viscous": arr(self.viscous), "coulomb": arr(self.coulomb), "smoothing": self.smoothing,
+            "drives": {"viscous": arr(self.viscous), "coulomb": arr(self.coulomb), "smoothing": arr(self.smoothing),
                        "offset": arr(self.offset), "torque_scale": arr(self.torque_scale)},
             "thresholds": {"gain": self.gain, "envelope": arr(self.envelope), "sigma": arr(self.sigma),
                            "false_alarm_rate": self.false_alarm_rate, "residual_std": arr(self.residual_std)},
@@ -211,10 +215,10 @@ class Calibration:
                   str(get("calibration", "torque")), array("model", "inertias", (n, 10)),
                   array("drives", "viscous", (n,)), array("drives", "coulomb", (n,)), array("drives", "offset", (n,)),
                   array("drives", "torque_scale", (n,)), array("model", "rotor_inertia", (n,)),
-                  float(array("thresholds", "gain", ())), array("thresholds", "envelope", (3, n)),
+                  float(array("thresholds", "gain", ())), array("thresholds", "envelope", (4, n)),
                   array("thresholds", "sigma", (n,)), array("thresholds", "residual_std", (n,)),
                   array("held_out", "rms_before", (n,)), array("held_out", "rms_after", (n,)),
-                  float(array("thresholds", "false_alarm_rate", ())), float(array("drives", "smoothing", ())))
+                  float(array("thresholds", "false_alarm_rate", ())), array("drives", "smoothing", (n,)))
         if (cal.viscous < 0).any() or (cal.coulomb < 0).any() or (cal.rotor_inertia < 0).any() \
                 or (cal.envelope < 0).any() or (cal.sigma <= 0).any() or (cal.torque_scale <= 0).any():
             raise InputError(f"{path}: friction, rotor inertia and thresholds must be >= 0, torque scales > 0")
@@ -310,8 +314,7 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     b = np.array(rhs)  # (T, n)
     # the Coulomb term is a step at a reversal: its feature is the step filtered as the torque
     # is (the step of the filtered velocity would be sharper than the filtered torque's)
-    coulomb_f = _lowpass(np.tanh(dq / SMOOTHING), fs)
-    blocks, names = _design(Ys, dq_f[train], ddq_f[train], np.array(urdf), coulomb_f[train], n, links, current)
+    blocks, names = _design(Ys, dq_f[train], ddq_f[train], np.array(urdf), n, links, current)
     A = np.concatenate(blocks, axis=2)  # (T, n, p)
     prior, lower, upper = _prior(model, nominal, names, links)
 
@@ -325,6 +328,17 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     # tells little (a scale against the masses, say).
     share = math.sqrt(min(1.0, (t[train[-1]] - t[train[0]]) * 2.0 * CUTOFF / len(train)))
     w = share / np.maximum(b.std(axis=0), 1e-3)
+    # the Coulomb term's smoothing per joint (how sharp its reversal is): the candidate that
+    # fits each joint's rows best (its column touches that joint's rows alone)
+    coulomb_cols = [p for p, (kind, _) in enumerate(names) if kind == "coulomb"]
+    fits = []
+    for eps in SMOOTHINGS:
+        A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / eps), fs)[train])
+        R, c = _compress(A, b, w, prior)
+        x = _bounded(R, c, lower / prior, upper / prior) * prior
+        fits.append(np.sqrt(((b - np.einsum("tjp,p->tj", A, x)) ** 2).mean(axis=0)))
+    smoothing = np.array(SMOOTHINGS)[np.argmin(np.array(fits), axis=0)]
+    A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
     x = np.zeros(A.shape[2])
     for _ in range(3):
         R, c = _compress(A, b, w, prior)
@@ -360,7 +374,7 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     cal = Calibration(model.name, urdf_hash(model), recording, datetime.now(timezone.utc).isoformat(timespec="seconds"),
                       torque, inertias, drives["viscous"] / s, drives["coulomb"] / s, drives["offset"] / s,
                       1.0 / s, drives["rotor"] / s, gain, np.zeros((3, n)), np.ones(n), np.zeros(n),
-                      np.zeros(n), np.zeros(n), float(false_alarm_rate), notes=notes)
+                      np.zeros(n), np.zeros(n), float(false_alarm_rate), smoothing, notes)
     _spread(cal, model, t, q, dq, tau, split, progress)
     return cal
 
@@ -399,9 +413,10 @@ def _lowpass(x: Array, fs: float) -> Array:
     return sosfiltfilt(butter(4, cutoff, fs=fs, output="sos"), x, axis=0)
 
 
-def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, coulomb: Array, n: int, links: bool,
+def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, n: int, links: bool,
             current: bool) -> tuple[list[Array], list[tuple[str, int]]]:
-    """The regression's column blocks (T, n, p_i) and each column's (kind, index).
+    """The regression's column blocks (T, n, p_i) and each column's (kind, index); the Coulomb
+    block is left zero (its feature depends on the smoothing, chosen by the fit).
 
     A motor-current robot measures s_j times the torque: tau_m = s (tau_URDF + Y dpi + ...),
     fitted first as tau_m - tau_URDF = ds tau_URDF + Y dpi + ..., then with s held and the
@@ -414,18 +429,21 @@ def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, coulomb: Array, n: int
     blocks = [Y[:, :, 10 * first:]]
     names = [("link", i) for i in range(10 * first, 10 * n)]
 
-    def diagonal(values: Array) -> Array:
-        out = np.zeros((T, n, n))
-        out[:, np.arange(n), np.arange(n)] = values
-        return out
-
-    per_joint = [("viscous", dq), ("coulomb", coulomb), ("offset", np.ones((T, n)))]
+    per_joint = [("viscous", dq), ("coulomb", np.zeros((T, n))), ("offset", np.ones((T, n)))]
     if current:  # k tau_m = ... : the scale's correction dk enters as -dk tau_m
         per_joint += [("rotor", ddq), ("scale", urdf)]
     for kind, values in per_joint:
-        blocks.append(diagonal(values))
+        blocks.append(_diagonal(values))
         names += [(kind, j) for j in range(n)]
     return blocks, names
+
+
+def _diagonal(values: Array) -> Array:
+    """(T, n, n) per-joint columns: ``values`` (T, n) on each sample's diagonal."""
+    T, n = values.shape
+    out = np.zeros((T, n, n))
+    out[:, np.arange(n), np.arange(n)] = values
+    return out
 
 
 def _prior(model: RobotModel, nominal: Array, names: list[tuple[str, int]],
@@ -562,9 +580,10 @@ def _spread(cal: Calibration, model: RobotModel, t: Array, q: Array, dq: Array, 
     r = after[settled]
     speed = np.abs(dq[settled])
     accel = np.abs(filtered_acceleration(t, dq, cal.gain)[settled])
-    env = np.zeros((3, cal.n))
+    rest = 1.0 - np.tanh(speed / cal.smoothing)
+    env = np.zeros((4, cal.n))
     for j in range(cal.n):  # mean |r| = sqrt(2/pi) sigma for a Gaussian: fit the mean, report sigma
-        X = np.column_stack([np.ones(len(r)), speed[:, j], accel[:, j]])
+        X = np.column_stack([np.ones(len(r)), speed[:, j], accel[:, j], rest[:, j]])
         coef, _ = nnls(X, np.abs(r[:, j]))
         env[:, j] = coef * math.sqrt(math.pi / 2)
         env[0, j] = max(env[0, j], 1e-3)

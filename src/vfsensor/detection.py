@@ -63,7 +63,8 @@ class Envelope:
 
     Attributes:
         a: (n,) [Nm]; b: (n,) [Nm s/rad]; c: (n,) [Nm s^2/rad]; stiction: (n,) [Nm] (the
-            Coulomb friction a smooth model cannot know at rest); smoothing: [rad/s];
+            spread only a joint near rest shows: stiction, which a smooth model cannot
+            know); smoothing: [rad/s], scalar or (n,);
         rate: the observer gain K_I [1/s] the acceleration is filtered with.
     """
 
@@ -71,7 +72,7 @@ class Envelope:
     b: Array
     c: Array
     stiction: Array
-    smoothing: float
+    smoothing: Any
     rate: float
 
     def at_rest(self) -> Array:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor._checks import positive, scalar, time_stamp, vector
+from vfsensor._checks import positive, time_stamp, vector
 from vfsensor.errors import InputError
 from vfsensor.model import ModelState, RobotModel
 
@@ -30,14 +30,14 @@ class JointFriction:
     Attributes:
         viscous: (n,) or scalar [Nm s/rad].
         coulomb: (n,) or scalar [Nm].
-        smoothing: velocity [rad/s] below which the Coulomb term fades to zero.
+        smoothing: velocity [rad/s] below which the Coulomb term fades to zero, scalar or (n,).
         offset: (n,) or scalar [Nm], any sign: a constant torque the drives measure but do
             not apply (a torque sensor's bias).
     """
 
     viscous: Any = 0.0
     coulomb: Any = 0.0
-    smoothing: float = 0.01
+    smoothing: Any = 0.01
     offset: Any = 0.0
 
     def __post_init__(self) -> None:
@@ -53,7 +53,15 @@ class JointFriction:
         if offset is None or offset.ndim > 1 or not np.all(np.isfinite(offset)):
             raise InputError(f"friction offset must be a finite scalar or (n,) vector [Nm], got {self.offset!r}")
         object.__setattr__(self, "offset", offset)
-        object.__setattr__(self, "smoothing", scalar(self.smoothing, "friction smoothing [rad/s]", 0.0, True))
+        try:
+            smoothing = np.asarray(self.smoothing, dtype=float)
+        except (TypeError, ValueError):
+            smoothing = np.asarray(np.nan)
+        if isinstance(self.smoothing, (bool, np.bool_)) or smoothing.ndim > 1 or not np.all(smoothing > 0) \
+                or not np.all(np.isfinite(smoothing)):
+            raise InputError(f"friction smoothing [rad/s] must be a finite scalar or (n,) vector > 0, "
+                             f"got {self.smoothing!r}")
+        object.__setattr__(self, "smoothing", float(smoothing) if smoothing.ndim == 0 else smoothing)
 
     def torque(self, dq: Array) -> Array:
         """Friction torque [Nm] opposing the motion at joint velocities dq [rad/s]."""
@@ -81,7 +89,7 @@ class MomentumObserver:
         if friction is not None and not isinstance(friction, JointFriction):
             raise InputError(f"friction must be a JointFriction (viscous, coulomb) or None, got {friction!r}")
         if friction is not None:
-            for name in ("viscous", "coulomb", "offset"):
+            for name in ("viscous", "coulomb", "offset", "smoothing"):
                 if np.ndim(getattr(friction, name)) == 1 and np.size(getattr(friction, name)) != self.robot.n:
                     raise InputError(f"friction {name} needs 1 or {self.robot.n} values, got "
                                      f"{np.size(getattr(friction, name))}")

@@ -24,7 +24,8 @@ from vfsensor.model import RobotModel
 from vfsensor.observer import JointFriction, MomentumObserver
 
 Array = NDArray[np.float64]
-SMOOTHING = 0.01  # [rad/s] the Coulomb term's tanh velocity (as JointFriction's default)
+SMOOTHING = 0.01  # [rad/s] the Coulomb term's tanh velocity (as JointFriction's default), at least
+SUBSTEP = 2.5e-4  # [s] the world's physics step (1 kHz samples, 4 RK4 steps each)
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class Imperfections:
         seed: the seed it was drawn from.
         current: True for a motor-current robot (torque = current x a nominal constant):
             its measured torque includes rotor inertia and is scaled by a constant error.
-        coulomb: (n,) Coulomb friction [Nm] (smoothed by tanh(dq / 0.01 rad/s)).
+        coulomb: (n,) Coulomb friction [Nm], smoothed by tanh(dq / smoothing).
         viscous: (n,) viscous friction [Nm s/rad].
         rotor_inertia: (n,) reflected rotor inertia [kg m^2] (0 for a torque-sensor robot).
         offset: (n,) torque sensor offset [Nm], added to the measurement.
@@ -45,6 +46,9 @@ class Imperfections:
         tool_mass: mass [kg] of a tool on the last link that the URDF lacks.
         tool_com: (3,) its centre of mass [m], last link frame.
         tool_inertia: (3,) its principal inertia about its centre of mass [kg m^2].
+        smoothing: (n,) [rad/s] the Coulomb term's tanh velocity: 0.01 rad/s, or wider where
+            the friction's slope at rest (coulomb / smoothing) would make the explicit physics
+            step unstable on a light link (a chatter no drive has).
     """
 
     seed: int
@@ -59,6 +63,7 @@ class Imperfections:
     tool_mass: float
     tool_com: Array
     tool_inertia: Array
+    smoothing: Array
 
     @classmethod
     def draw(cls, robot: RobotModel, seed: int, current: bool = False) -> Imperfections:
@@ -78,8 +83,10 @@ class Imperfections:
         tool_mass = float(rng.uniform(0.2, 1.0))
         tool_com = np.array([*rng.uniform(-0.03, 0.03, 2), rng.uniform(0.05, 0.10)])
         tool_inertia = np.full(3, 0.4 * tool_mass * 0.04**2)  # a 4 cm ball's
+        inertia = np.diag(robot.mass_matrix(np.clip(np.zeros(n), robot.lower, robot.upper))) + rotor
+        smoothing = np.maximum(SMOOTHING, 4.0 * coulomb * SUBSTEP / inertia)  # slope * step / inertia <= 1/4
         return cls(seed, current, coulomb, viscous, rotor, offset, scale, mass_scale, com_shift,
-                   tool_mass, tool_com, tool_inertia)
+                   tool_mass, tool_com, tool_inertia, smoothing)
 
     def build(self, spec: mujoco.MjSpec, robot: RobotModel) -> None:
         """Make the MuJoCo robot of ``spec`` this imperfect one (inertias, tool, rotor inertia)."""
@@ -96,7 +103,7 @@ class Imperfections:
 
     def friction(self, dq: Array) -> Array:
         """The drives' friction torque [Nm] (n,) opposing joint velocities dq [rad/s]."""
-        return self.viscous * dq + self.coulomb * np.tanh(dq / SMOOTHING)
+        return self.viscous * dq + self.coulomb * np.tanh(dq / self.smoothing)
 
     def measured(self, tau: Array) -> Array:
         """What the torque sensing reports [Nm] when the drives apply ``tau`` [Nm]."""
@@ -117,7 +124,7 @@ class Imperfections:
         true = robot.with_inertias(inertias)
         true.pin.armature = self.rotor_inertia.copy()
         true.data = true.pin.createData()
-        friction = JointFriction(self.viscous, self.coulomb, SMOOTHING, offset=self.offset / self.torque_scale)
+        friction = JointFriction(self.viscous, self.coulomb, self.smoothing, offset=self.offset / self.torque_scale)
         return MomentumObserver(true, gain, friction, torque_scale=1.0 / self.torque_scale)
 
     def save(self, path: str | Path) -> Path:
