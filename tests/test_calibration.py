@@ -29,11 +29,11 @@ def signals(rec: Recording) -> tuple[np.ndarray, ...]:
 
 @pytest.fixture(scope="module")
 def lwr_case(lwr4: RobotModel) -> tuple[Imperfections, Calibration]:
-    """An imperfect LWR calibrated on 30 s of one excitation."""
+    """An imperfect LWR calibrated on a minute of one excitation."""
     imperfect = Imperfections.draw(lwr4, seed=11)
-    rec = free_motion(30.0, SensorNoise.realistic(1), robot=lwr4, imperfect=imperfect, motion_seed=101)
+    rec = free_motion(60.0, SensorNoise.realistic(1), robot=lwr4, imperfect=imperfect, motion_seed=101)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", VfsensorWarning)  # (30 s: the short-recording notice)
+        warnings.simplefilter("error", VfsensorWarning)
         cal = calibrate(lwr4, *signals(rec), gain=GAIN, recording="excitation")
     return imperfect, cal
 
@@ -49,7 +49,7 @@ def floor(imperfect: Imperfections, robot: RobotModel, rec: Recording) -> np.nda
 def test_the_fit_finds_the_drives_and_reaches_the_noise_floor(lwr4: RobotModel, lwr_case) -> None:
     imperfect, cal = lwr_case
     np.testing.assert_allclose(cal.coulomb, imperfect.coulomb, atol=0.05 + 0.05 * imperfect.coulomb.max())
-    np.testing.assert_allclose(cal.offset, imperfect.offset, atol=0.05)
+    np.testing.assert_allclose(cal.offset, imperfect.offset, atol=0.1)  # (up to 0.3 Nm; it trades with gravity)
     # gravity (links off by 10-20 %, the tool on the last): the calibrated model's against the
     # true one's (MuJoCo's compiled bodies), along other motion (masses alone are not
     # identifiable; what they do is)
@@ -59,7 +59,7 @@ def test_the_fit_finds_the_drives_and_reaches_the_noise_floor(lwr4: RobotModel, 
     g_true = np.array([true.gravity(q) for q in qs])
     before = np.sqrt(((np.array([lwr4.gravity(q) for q in qs]) - g_true) ** 2).mean())
     after = np.sqrt(((np.array([fitted.gravity(q) for q in qs]) - g_true) ** 2).mean())
-    assert after < 0.1 * before, (after, before)  # (30 s of motion; what is left is under the noise)
+    assert after < 0.1 * before, (after, before)  # (what is left is under the noise)
     assert all(consistent(p) for p in cal.inertias)
     # other motion, held out entirely: before, the model error; after, the sensor noise alone
     test = free_motion(10.0, SensorNoise.realistic(2), robot=lwr4, imperfect=imperfect, motion_seed=202)
@@ -68,7 +68,9 @@ def test_the_fit_finds_the_drives_and_reaches_the_noise_floor(lwr4: RobotModel, 
     after = np.sqrt((residuals(lwr4, *signals(test), GAIN, cal)[settled] ** 2).mean(axis=0))
     best = floor(imperfect, lwr4, test)
     assert (before > 5 * best).all()
-    assert (after < 1.5 * best).all(), (after, best)
+    # within 1.5x of the floor, or 10 mNm of it (half the torque noise the simulation adds:
+    # the distal joints' floor is a few mNm)
+    assert (after < np.maximum(1.5 * best, best + 0.01)).all(), (after, best)
     assert (cal.rms_after < 0.2 * cal.rms_before).all()
 
 

@@ -337,7 +337,12 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
         R, c = _compress(A, b, w, prior)
         x = _bounded(R, c, lower / prior, upper / prior) * prior
         fits.append(np.sqrt(((b - np.einsum("tjp,p->tj", A, x)) ** 2).mean(axis=0)))
-    smoothing = np.array(SMOOTHINGS)[np.argmin(np.array(fits), axis=0)]
+    best = np.argmin(np.array(fits), axis=0)
+    smoothing = np.array(SMOOTHINGS)[best]
+    A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
+    R, c = _compress(A, b, w, prior)
+    x = _bounded(R, c, lower / prior, upper / prior) * prior
+    smoothing = _refine_smoothing(A, b, x, names, smoothing, dq, fs, train)
     A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
     x = np.zeros(A.shape[2])
     for _ in range(3):
@@ -436,6 +441,26 @@ def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, n: int, links: bool,
         blocks.append(_diagonal(values))
         names += [(kind, j) for j in range(n)]
     return blocks, names
+
+
+def _refine_smoothing(A: Array, b: Array, x: Array, names: list[tuple[str, int]], smoothing: Array, dq: Array,
+                      fs: float, train: NDArray[np.intp]) -> Array:
+    """Each joint's Coulomb smoothing refined between the grid's neighbours of its best: the
+    joint's own friction and offset refitted (the rest of the fit held) for each candidate."""
+    from scipy.optimize import lsq_linear
+
+    out = smoothing.copy()
+    for j in range(len(smoothing)):
+        own = [p for p, (kind, i) in enumerate(names) if i == j and kind in ("viscous", "coulomb", "offset")]
+        target = b[:, j] - A[:, j, :] @ x + A[:, j, own] @ x[own]  # what the joint's friction must explain
+        viscous = A[:, j, own[0]]
+        best = np.inf
+        for eps in smoothing[j] * np.geomspace(1 / 1.5, 1.5, 11):
+            X = np.column_stack([viscous, _lowpass(np.tanh(dq[:, j] / eps), fs)[train], np.ones(len(train))])
+            fit = lsq_linear(X, target, bounds=([0.0, 0.0, -np.inf], [np.inf, np.inf, np.inf]))
+            if fit.cost < best:
+                best, out[j] = fit.cost, eps
+    return out
 
 
 def _diagonal(values: Array) -> Array:
