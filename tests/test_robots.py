@@ -240,3 +240,28 @@ def test_a_robot_without_geometry_runs(tmp_path: Path, caplog) -> None:
     assert perception.process([0.0], np.full((480, 640), 2.0, np.float32), hands=[[0.0, 0.0, 0.1]]) == []
     perception.close()
     assert robot.update([0.1], [0.0]).M.shape == (1, 1)
+
+
+def test_a_bare_flange_is_one_option_away(caplog: pytest.LogCaptureFixture) -> None:
+    """The Panda's URDF carries the Franka Hand: a notice says so once, and payload 'none'
+    removes it (its mass from the last link, its shapes from the surface), leaving link 7's own
+    URDF inertial."""
+    import logging
+    import xml.etree.ElementTree as ET
+
+    from vfsensor.model import _TOLD
+
+    _TOLD.clear()
+    with caplog.at_level(logging.WARNING, logger="vfsensor"):
+        RobotModel("panda")
+        RobotModel("panda")
+    told = [r.getMessage() for r in caplog.records if "--payload none" in r.getMessage()]
+    assert len(told) == 1 and "panda_hand" in told[0]
+    bare, hand = RobotModel("panda", payload="none"), RobotModel("panda")
+    root = ET.parse(bare.urdf_path).getroot()
+    own = float(root.find("link[@name='panda_link7']/inertial/mass").get("value"))  # type: ignore[union-attr]
+    assert bare.pin.inertias[7].mass == pytest.approx(own)
+    assert hand.pin.inertias[7].mass > own + 0.5
+    assert {s.link for s in bare.shapes} == set(range(8)) and len(bare.shapes) < len(hand.shapes)
+    with pytest.raises(InputError, match="'none'"):
+        RobotModel("panda", payload="bare")

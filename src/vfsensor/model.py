@@ -72,6 +72,9 @@ def _payload_inertia(payload: tuple[Any, ...]) -> pin.Inertia:
     return pin.Inertia(mass, com, inertia)
 
 
+_TOLD: set[tuple[str, str]] = set()  # (robot, link) whose carried tool was told of
+
+
 class RobotModel:
     """A serial arm with revolute joints, loaded from its URDF into Pinocchio.
 
@@ -85,12 +88,14 @@ class RobotModel:
             ``"panda"``, ``"ur5"``, ...) or the path of a URDF (any suffix) or ``.xacro`` file.
         payload: optional known load rigidly fixed to the last link: (mass [kg], centre of
             mass (3,) [m] in the last link's frame[, inertia about the centre of mass,
-            (3,) principal moments or (3, 3), kg m^2]).
+            (3,) principal moments or (3, 3), kg m^2]); or ``"none"``: a bare flange, every
+            link the URDF fixes beyond the arm's last link (a hand, a tool) removed, its mass
+            and its surface alike.
         package_dirs: folders holding the packages of ``package://`` URIs (searched first).
         lock: {joint name: position [rad or m]} of joints to lock (beyond the automatic ones).
     """
 
-    def __init__(self, urdf: str | Path, payload: tuple[Any, ...] | None = None,
+    def __init__(self, urdf: str | Path, payload: tuple[Any, ...] | str | None = None,
                  package_dirs: Any = (), lock: dict[str, float] | None = None) -> None:
         if not isinstance(urdf, (str, os.PathLike)):
             raise ModelError(f"robot must be a bundled name, a URDF path or a RobotModel, got {urdf!r}")
@@ -101,6 +106,12 @@ class RobotModel:
             raise ModelError(f"URDF file not found: {path}")
         dirs = [package_dirs] if isinstance(package_dirs, (str, Path)) else list(package_dirs)
         root, problems = description.parse(path, dirs)
+        removed: list[str] = []
+        if isinstance(payload, str):
+            if payload != "none":
+                raise InputError(f"payload must be (mass, com[, inertia]), 'none' or None, got {payload!r}")
+            last = str(RobotModel(urdf, None, package_dirs, lock).link_names[-1])
+            removed = description.prune_below(root, last)
         text, continuous = description.pinocchio_text(root)
         try:  # urdfdom and assimp print their own lines on a bad file: captured, the error says it once
             with description.native_stderr() as said:
@@ -131,7 +142,7 @@ class RobotModel:
                         ", ".join(f"{k}={self.locked[k]:g}" for k in names), what)
         self.n: int = self.pin.nq
         self.joint_names = [self.pin.names[j] for j in range(1, self.n + 1)]
-        self.link_names = [self._body_frame_name(j) for j in range(self.n + 1)]
+        self.link_names: list[str] = [self._body_frame_name(j) for j in range(self.n + 1)]
         # every URDF link on the arm, by the link that carries it (a tool or gripper fixed to it)
         self._carrier = {str(f.name): int(f.parentJoint) for f in self.pin.frames
                          if f.type == pin.FrameType.BODY and f.parentJoint >= 1}
@@ -147,8 +158,12 @@ class RobotModel:
         self.velocity_limit = np.array(self.pin.velocityLimit, dtype=float)
         self.effort_limit = np.array(self.pin.effortLimit, dtype=float)
         self.payload = payload
-        if payload is not None:
+        if payload is not None and not isinstance(payload, str):
             self.pin.inertias[self.n] = self.pin.inertias[self.n] + _payload_inertia(tuple(payload))
+        if removed:
+            log.info("vfsensor: %s: a bare flange: %s removed", self.name, ", ".join(removed))
+        elif payload is None:
+            self._tell_tool(root)
         self.shapes = self._shapes(problems)
         bare = [self.link_names[i] for i in range(1, self.n + 1) if not any(s.link == i for s in self.shapes)]
         if bare:
@@ -159,6 +174,18 @@ class RobotModel:
         self._kinematics_of: ModelState | None = None  # whose frames self.data holds now
         self._zeros = np.zeros(self.n)  # a zero joint vector, for rnea at rest
         self._placement = pin.SE3.Identity()  # a point's placement on its link, set per Jacobian (as data is shared)
+
+    def _tell_tool(self, root: ET.Element) -> None:
+        """One notice per robot and process when the URDF fixes massive links beyond the arm's
+        last link (a hand): the model assumes the robot carries them."""
+        last = self.link_names[self.n]
+        carried = [name for name, j in self._carrier.items() if j == self.n and name != last]
+        own = root.find(f"link[@name='{last}']/inertial/mass")
+        mass = self.pin.inertias[self.n].mass - (float(own.get("value", 0.0)) if own is not None else 0.0)
+        if carried and mass > 1e-3 and (self.name, last) not in _TOLD:
+            _TOLD.add((self.name, last))
+            log.warning("vfsensor: %s: the model's link %d carries %s (%.2f kg): a bare flange or another tool "
+                        "is --payload none", self.name, self.n, ", ".join(carried), mass)
 
     @staticmethod
     def _locks(full: pin.Model, root: ET.Element, lock: dict[str, float], path: Path) -> dict[str, float]:

@@ -54,9 +54,10 @@ def add_robot(parser: argparse.ArgumentParser, default: str | None = None) -> No
     parser.add_argument("--lock", default=[], action=_RobotOption, metavar="JOINT=VALUE",
                         help="lock a joint at a position [rad or m] (repeatable; joints off the arm's chain "
                              "of revolute joints are locked at 0 anyway)")
-    parser.add_argument("--payload", default=None, action=_RobotOption, metavar="MASS[:X,Y,Z[:IXX,IYY,IZZ]]",
+    parser.add_argument("--payload", default=None, action=_RobotOption, metavar="MASS[:X,Y,Z[:IXX,IYY,IZZ]]|none",
                         help="known load on the last link: mass [kg], centre of mass [m] in the last link's "
-                             "frame, principal inertia about it [kg m^2]")
+                             "frame, principal inertia about it [kg m^2]; 'none': a bare flange (what the URDF "
+                             "fixes beyond the arm's last link, such as the Panda's hand, removed)")
     parser.add_argument("--verbose", action="store_true",
                         help="also print the model's notes (the joints locked because they are off the arm)")
     parser.set_defaults(robot_name=default)
@@ -76,10 +77,12 @@ def parse_lock(text: str) -> tuple[str, float]:
     return name, number
 
 
-def parse_payload(text: str) -> tuple[Any, ...]:
-    """``MASS[:X,Y,Z[:IXX,IYY,IZZ]]`` as (mass, com[, inertia])."""
+def parse_payload(text: str) -> tuple[Any, ...] | str:
+    """``MASS[:X,Y,Z[:IXX,IYY,IZZ]]`` as (mass, com[, inertia]); ``none``: a bare flange."""
     import numpy as np
 
+    if text.strip().lower() == "none":
+        return "none"
     parts = text.split(":")
     if len(parts) > 3:
         raise InputError(f"--payload takes MASS[:X,Y,Z[:IXX,IYY,IZZ]], got {text!r}")

@@ -229,6 +229,24 @@ def check_inertials(root: ET.Element, path: Path) -> None:
                              f"{', '.join(f'{v:g}' for v in i.values())} kg m^2) is not positive definite")
 
 
+def prune_below(root: ET.Element, link: str) -> list[str]:
+    """Remove from ``root`` every link below ``link`` and the joints to them (a hand, a tool);
+    the removed links' names."""
+    removed: list[str] = []
+    below = [j for j in root.findall("joint") if (j.find("parent") is not None
+                                                  and j.find("parent").get("link") == link)]  # type: ignore[union-attr]
+    for joint in below:
+        child = joint.find("child")
+        root.remove(joint)
+        if child is None:
+            continue
+        name = child.get("link", "")
+        removed += [name, *prune_below(root, name)]
+        for element in root.findall(f"link[@name='{name}']"):
+            root.remove(element)
+    return removed
+
+
 def pinocchio_text(root: ET.Element) -> tuple[str, list[str]]:
     """The URDF text for Pinocchio (continuous joints as revolute joints of unbounded range),
     and the names of the continuous joints."""
