@@ -50,6 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robot", default="lwr4", help="bundled robot (lwr4, planar3r) or a URDF path")
     parser.add_argument("--joint-states", default="/joint_states", help="JointState topic (default /joint_states)")
     parser.add_argument("--gain", type=float, default=50.0, help="observer gain K_I [1/s] (default 50)")
+    parser.add_argument("--calibration", default=None, metavar="CAL.toml",
+                        help="a calibration of this robot from free motion (vfsensor calibrate)")
     parser.add_argument("--tolerance", type=float, default=0.0,
                         help="stamp tolerance [s] for joints split across publishers (default 0)")
     parser.add_argument("--tf-rate", type=float, default=50.0, help="/tf and marker rate [Hz] (default 50)")
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     # /vfsensor/robot (the meshes for Foxglove) needs ROS 2's foxglove_msgs package
     scene = importlib.util.find_spec("foxglove_msgs") is not None
     try:
-        sensor = VirtualForceSensor(args.robot, gain=args.gain)
+        sensor = VirtualForceSensor(args.robot, gain=args.gain, calibration=args.calibration)
         make = rclpy_factory()
         adapter = SensorAdapter(sensor, make, args.joint_states, args.tolerance, tf_rate=args.tf_rate,
                                 force_scale=args.force_scale, scene=scene)
