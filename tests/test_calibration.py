@@ -150,3 +150,59 @@ def test_calibrate_command_writes_a_file_that_estimate_uses(lwr4: RobotModel, tm
     assert main(["estimate", str(log), "--robot", "lwr4", "--calibration", str(cal), "--threshold", "2",
                  "--out", str(out)]) == 1  # the calibration sets the thresholds
     assert main(["estimate", str(log), "--robot", "panda", "--calibration", str(cal), "--out", str(out)]) == 1
+
+
+UR10 = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "ur10"
+
+
+@pytest.mark.skipif(not (UR10 / "ur-static.csv").is_file(), reason="needs shared/data/real/ur10")
+def test_the_real_ur10_held_still_has_each_push_declared_and_released() -> None:
+    """Calibrated on the real UR10's 5.7 s of free motion, the held posture's four pushes (as
+    its motor currents show them, no model involved) are each declared and released; with the
+    URDF model one contact runs from the first push to the end."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    try:
+        import ur10
+    finally:
+        sys.path.pop(0)
+    out = ur10.run(UR10)
+    pushes = [p for p in out["static_pushes_visible"] if p[1] - p[0] > 1.0]
+    declared = out["static_contacts_calibrated"]
+    assert len(pushes) == 4 and len(declared) == 4
+    for (a, b), (on, off) in zip(pushes, declared):
+        assert a - 0.2 < on < b and a < off < b + 0.3  # within the push, released by its end
+    assert len(out["static_contacts_urdf"]) == 1 and out["static_in_contact_urdf"] > 0.9
+    assert (np.array(out["free_heldout_rms_after"]) < 0.7 * np.array(out["free_heldout_rms_before"])).all()
+
+
+def test_detection_is_held_while_the_observer_settles(lwr4: RobotModel) -> None:
+    """A robot pushed from its first sample: no contact for the observer's settling time
+    (3 / K_I) after start-up, nor inside a tare window; then the push is declared."""
+    from vfsensor.io.log import Log
+    from vfsensor.runner import run_log
+    from vfsensor.sim.controllers import JointTracker, hold
+
+    q0 = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1])
+    force = PointForce(4, np.zeros(3), np.array([12.0, 0.0, -16.0]), start=0.0)
+    world = World(lwr4, agents=[force])
+    world.reset(q0)
+    force.point = push_point(world, 4)
+    force.bind(world)
+    rec = world.run(0.5, JointTracker(hold(q0)))
+    t, q, dq, tau = signals(rec)
+    sensor = VirtualForceSensor(lwr4, gain=GAIN, locate=False)
+    first = next(e.t for e in sensor.update_many(t, q, tau, dq) if e.contact)
+    assert 3.0 / GAIN <= first < 3.0 / GAIN + 0.01
+    # at rest with a 3 Nm torque offset on joint 2: the observer's start-up transient rises
+    # through the threshold inside a tare window, where nothing is declared (then tared away)
+    hold_rec = World(lwr4)
+    hold_rec.reset(q0)
+    rest = hold_rec.run(0.6, JointTracker(hold(q0)))
+    t, q, dq, tau = signals(rest)
+    tau = tau + np.array([0.0, 3.0, 0, 0, 0, 0, 0])
+    untared = VirtualForceSensor(lwr4, gain=GAIN, locate=False).update_many(t, q, tau, dq)
+    assert any(e.contact for e in untared)  # (the premise: the offset is seen)
+    tared = list(run_log(VirtualForceSensor(lwr4, gain=GAIN, locate=False), Log(t, q, tau, dq), tare=(0.0, 0.3)))
+    assert not any(e.contact for e in tared)

@@ -160,7 +160,8 @@ def test_long_command_runs(command: str, tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_the_quick_start_gives_the_push(tmp_path: Path) -> None:
-    commands = shown(ROOT / "README.md")
+    quick = ROOT.joinpath("README.md").read_text().split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = [c for c in shown(ROOT / "README.md") if c in quick]
     assert [c.split()[1] for c in commands] == ["simulate", "estimate", "plot"]
     for command in commands:
         run_shown(command, tmp_path)

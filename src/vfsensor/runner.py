@@ -110,7 +110,8 @@ def _tare(sensor: VirtualForceSensor, chunks: Iterator[Log], tare: tuple[float, 
             if sample[0] >= t0 + end:
                 break
             est = _tick(sensor, sample)
-            if est.valid and sample[0] >= t0 + start:
+            # (the observer's start-up transient is no bias: the window's samples after it)
+            if est.valid and sample[0] >= t0 + max(start, sensor.settle_time):
                 rest.append(est.residual + sensor.detector.bias)
                 positions.append(sample[1])
         else:

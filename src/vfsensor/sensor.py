@@ -295,6 +295,12 @@ class VirtualForceSensor:
         self._jumped = False  # the last sample was rejected for a joint jump
         self._last = np.zeros(self.robot.n)
 
+    @property
+    def settle_time(self) -> float:
+        """[s] how long the observer takes to settle after a (re)start (3 / K_I): no contact
+        is declared before it has."""
+        return self._settle
+
     def hold_detection(self, until: float) -> None:
         """Declare no contact before time ``until`` [s] (a tare window, say: the robot is
         known to be untouched there, and the observer may still be settling)."""
