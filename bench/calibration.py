@@ -113,7 +113,7 @@ def push(robot: RobotModel, imperfect: Imperfections | None, link: int, moving: 
 def push_figures(robot: RobotModel, imperfect: Imperfections, cal: Calibration, link: int, moving: bool,
                  seed: int) -> dict[str, Any]:
     rec = push(robot, imperfect, link, moving, seed)
-    t, q, tau, dq = signals(rec)
+    t = rec.array("t")
     truth = np.column_stack([rec.array(f"f1_{a}") for a in "xyz"])
     point = np.array([rec.array(f"f1_p{a}")[0] for a in "xyz"])
     known = VirtualForceSensor(robot, gain=GAIN, calibration=cal, locate=False)
