@@ -20,10 +20,10 @@ inertia: its 4x4 pseudo-inertia positive semi-definite), and the fit is checked 
 last quarter of the recording, which it does not see.
 
 The calibrated observer's residual over the recording is then the model error that is
-left; its spread per joint, as a function of speed and acceleration, becomes the detection
-threshold ``k_j (a_j + b_j |dq_j| + c_j |ddq_j|)`` (plus the Coulomb friction that a smooth
-model cannot know at rest), with ``k_j`` set for a stated false-alarm rate, and its RMS the
-noise level of the force estimates and the camera-free localizer.
+left; its spread per joint, as a function of speed, acceleration and rest, becomes the
+detection threshold ``k_j (a_j + b_j |dq_j| + c_j |ddq_j| + d_j (1 - tanh(|dq_j| / eps_j)))``
+(d: what only a joint near rest shows, stiction), with ``k_j`` set for a stated false-alarm
+rate, and its RMS the noise level of the force estimates and the camera-free localizer.
 """
 
 from __future__ import annotations
@@ -220,8 +220,10 @@ class Calibration:
                   array("held_out", "rms_before", (n,)), array("held_out", "rms_after", (n,)),
                   float(array("thresholds", "false_alarm_rate", ())), array("drives", "smoothing", (n,)))
         if (cal.viscous < 0).any() or (cal.coulomb < 0).any() or (cal.rotor_inertia < 0).any() \
-                or (cal.envelope < 0).any() or (cal.sigma <= 0).any() or (cal.torque_scale <= 0).any():
-            raise InputError(f"{path}: friction, rotor inertia and thresholds must be >= 0, torque scales > 0")
+                or (cal.envelope < 0).any() or (cal.sigma <= 0).any() or (cal.torque_scale <= 0).any() \
+                or (cal.smoothing <= 0).any():
+            raise InputError(f"{path}: friction, rotor inertia and thresholds must be >= 0, torque scales and "
+                             "smoothing > 0")
         for i, p in enumerate(cal.inertias):
             if not consistent(p):
                 raise InputError(f"{path}: link {i + 1}'s inertial parameters are not physically consistent")
@@ -238,18 +240,20 @@ def urdf_hash(robot: RobotModel) -> str:
 def consistent(params: Array, tol: float = 1e-12) -> bool:
     """Whether 10 inertial parameters (Pinocchio's order) are a physical body: mass > 0 and the
     4x4 pseudo-inertia [[S, h], [h^T, m]] positive semi-definite (S = tr(I)/2 1 - I)."""
-    m, h, I = params[0], params[1:4], _inertia_matrix(params)
-    if not m > 0:
+    if not params[0] > 0:
         return False
-    J = np.empty((4, 4))
-    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
-    J[:3, 3] = J[3, :3] = h
-    J[3, 3] = m
+    J = _pseudo_inertia(params)
     return bool(np.linalg.eigvalsh(J).min() >= -tol * max(1.0, float(np.abs(J).max())))
 
 
-def _inertia_matrix(p: Array) -> Array:
-    return np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+def _pseudo_inertia(p: Array) -> Array:
+    """The 4x4 pseudo-inertia [[S, h], [h^T, m]] of 10 inertial parameters (S = tr(I)/2 1 - I)."""
+    I = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+    J = np.empty((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = p[1:4]
+    J[3, 3] = p[0]
+    return J
 
 
 # -- the fit --------------------------------------------------------------------------------
@@ -541,14 +545,9 @@ def _fit_holding(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper
 def _nearest_body(p: Array) -> Array:
     """The physically consistent parameters nearest to ``p`` (10, Pinocchio's order): its
     pseudo-inertia with the negative eigenvalues raised to a small floor."""
-    I = _inertia_matrix(p)
-    J = np.empty((4, 4))
-    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
-    J[:3, 3] = J[3, :3] = p[1:4]
-    J[3, 3] = p[0]
-    values, vectors = np.linalg.eigh(J)
+    values, vectors = np.linalg.eigh(_pseudo_inertia(p))
     J = (vectors * np.maximum(values, 1e-9 * max(float(values.max()), 1e-9))) @ vectors.T
-    S = J[:3, :3]
+    S = J[:3, :3]  # I = tr(S) 1 - S
     I = np.trace(S) * np.eye(3) - S
     return np.array([J[3, 3], *J[:3, 3], I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
 
