@@ -14,7 +14,8 @@ tested on other motion:
   model at its 1 Nm default threshold (time in contact);
 - 10 N pushes on links 4..n (the surface point facing the push), on the arm holding still and
   on the arm moving: the detection delay, and the RMS error of the force at the known
-  point over the push's last 0.7 s in % of |F|;
+  point over the push's last 0.7 s in % of |F|, beside the same push on the exact robot (the
+  error the noise alone leaves);
 - camera-free (the residual alone locates the push): the point's median error over the push
   with the calibration, beside the same pushes on the exact robot (no imperfection, URDF
   model: the localizer as before); and the contacts the localizer invents in free motion
@@ -113,24 +114,37 @@ def push(robot: RobotModel, imperfect: Imperfections | None, link: int, moving: 
 def push_figures(robot: RobotModel, imperfect: Imperfections, cal: Calibration, link: int, moving: bool,
                  seed: int) -> dict[str, Any]:
     rec = push(robot, imperfect, link, moving, seed)
-    t = rec.array("t")
-    truth = np.column_stack([rec.array(f"f1_{a}") for a in "xyz"])
-    point = np.array([rec.array(f"f1_p{a}")[0] for a in "xyz"])
-    known = VirtualForceSensor(robot, gain=GAIN, calibration=cal, locate=False)
-    known.attach(link, point)
-    estimates = run(known, rec, moving)
+    estimates = run(_known(robot, cal, link, rec), rec, moving)
     onset = next((e.t for e in estimates if e.contact and e.t >= PUSH_START - 0.05), np.nan)
     early = any(e.contact for e in estimates if e.t < PUSH_START)
-    scored = (t >= SCORED) & (t < PUSH_END)
-    force = np.array([e.contacts[0].force if e.contacts else np.full(3, np.nan) for e in estimates])
-    error = np.linalg.norm(force[scored] - truth[scored], axis=1)
     out = {"link": link, "moving": moving, "delay_ms": 1e3 * (onset - PUSH_START), "early": early,
-           "force_rms_pct": 100 * float(np.sqrt(np.nanmean(error**2))) / PUSH,
-           "force_missing": int(np.isnan(error).sum())}
+           "force_rms_pct": force_error(robot, rec, cal, link, moving, estimates)}
     out["located_mm"], out["located_share"] = located(robot, rec, cal, moving)
-    exact = push(robot, None, link, moving, seed)
+    exact = push(robot, None, link, moving, seed)  # the same push on the robot its URDF describes
+    out["force_exact_pct"] = force_error(robot, exact, None, link, moving)
     out["located_exact_mm"], out["located_exact_share"] = located(robot, exact, None, moving)
     return out
+
+
+def _known(robot: RobotModel, cal: Calibration | None, link: int, rec: Recording) -> VirtualForceSensor:
+    """A sensor that knows the push's point (the recording's truth at its start)."""
+    sensor = VirtualForceSensor(robot, gain=GAIN, calibration=cal, locate=False)
+    sensor.attach(link, np.array([rec.array(f"f1_p{a}")[0] for a in "xyz"]))
+    return sensor
+
+
+def force_error(robot: RobotModel, rec: Recording, cal: Calibration | None, link: int, moving: bool,
+                estimates: list[Any] | None = None) -> float:
+    """RMS error [% of |F|] of the force at the known point over the push's last 0.7 s (a
+    tick with no contact declared counts as a zero force)."""
+    if estimates is None:
+        estimates = run(_known(robot, cal, link, rec), rec, moving)
+    t = rec.array("t")
+    truth = np.column_stack([rec.array(f"f1_{a}") for a in "xyz"])
+    force = np.array([e.contacts[0].force if e.contacts and e.contact else np.zeros(3) for e in estimates])
+    scored = (t >= SCORED) & (t < PUSH_END)
+    error = np.linalg.norm(force[scored] - truth[scored], axis=1)
+    return 100 * float(np.sqrt((error**2).mean())) / PUSH
 
 
 def run(sensor: VirtualForceSensor, rec: Recording, moving: bool) -> list[Any]:
@@ -174,14 +188,15 @@ def run_arm(name: str, seed: int, minutes: float) -> dict[str, Any]:
 
 def summary(runs: list[dict[str, Any]]) -> str:
     lines = ["arm    seed  after/floor  false  URDF in contact  delay max [ms]  force static / moving [% RMS]"
-             "  located calibrated / exact [mm]  calibrate [s]"]
+             " (exact robot)  located calibrated / exact [mm]  calibrate [s]"]
     for r in runs:
         p = r["pushes"]
         static = [x["force_rms_pct"] for x in p if not x["moving"]]
         moving = [x["force_rms_pct"] for x in p if x["moving"]]
+        exact = [max(x["force_exact_pct"] for x in p if x["moving"] is m) for m in (False, True)]
         lines.append(f"{r['robot']:6s} {r['seed']:4d} {r['after_over_floor']:11.2f} {r['false_contacts']:6d} "
                      f"{100 * r['urdf_in_contact']:15.0f}% {max(x['delay_ms'] for x in p):14.0f} "
-                     f"{max(static):9.1f} / {max(moving):5.1f} "
+                     f"{max(static):9.1f} / {max(moving):5.1f} ({exact[0]:.1f} / {exact[1]:.1f}) "
                      f"{np.nanmedian([x['located_mm'] for x in p]):18.1f} / "
                      f"{np.nanmedian([x['located_exact_mm'] for x in p]):5.1f} {r['calibrate_s']:13.1f}")
     return "\n".join(lines)

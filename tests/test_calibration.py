@@ -206,3 +206,15 @@ def test_detection_is_held_while_the_observer_settles(lwr4: RobotModel) -> None:
     assert any(e.contact for e in untared)  # (the premise: the offset is seen)
     tared = list(run_log(VirtualForceSensor(lwr4, gain=GAIN, locate=False), Log(t, q, tau, dq), tare=(0.0, 0.3)))
     assert not any(e.contact for e in tared)
+
+
+@pytest.mark.filterwarnings("ignore:the recording lasts")
+def test_a_push_inside_the_recording_is_named(lwr4: RobotModel) -> None:
+    """A contact in the free motion meant for calibration: the held-out check says so."""
+    force = PointForce(4, np.zeros(3), np.array([12.0, 0.0, -16.0]), start=10.0, end=10.5)
+    world, tracker = moving_world([force], SensorNoise.realistic(8), lwr4, motion_seed=9)
+    force.point = push_point(world, 4)
+    force.bind(world)
+    rec = world.run(12.0, tracker)
+    with pytest.warns(VfsensorWarning, match="touching the robot"):
+        calibrate(lwr4, *signals(rec))

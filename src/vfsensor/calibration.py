@@ -57,6 +57,7 @@ MIN_TRAVEL = 0.05  # [rad] a joint that moves less cannot show its friction or i
 SCALE_PRIOR = 0.05  # std of a motor-current robot's torque constants about the nominal ones
 LINK_PRIOR = 0.2  # relative std of each link's inertial parameters about the URDF
 FALSE_ALARMS = 1.0  # [1/h] the stated false-alarm rate of the thresholds
+TOUCHED = 25.0  # a residual this many robust spreads out: a contact in the recording
 MIN_SIGMA = 4.0  # the thresholds' noise multiple never falls below this
 MARGIN = 1.5  # ... nor below this times the largest seen in the recording
 TORQUE_KINDS = ("sensor", "current")
@@ -620,8 +621,13 @@ def _spread(cal: Calibration, model: RobotModel, t: Array, q: Array, dq: Array, 
     seen = np.abs(r) / (cal.thresholds(dq[settled], accel) + 1e-12)  # with sigma = 1
     cal.sigma = np.maximum(max(MIN_SIGMA, gaussian), MARGIN * seen.max(axis=0))
     cal.residual_std = np.sqrt((r**2).mean(axis=0))
-    over = np.abs(after[held]).max(axis=0) / np.maximum(cal.rms_after, 1e-9)
-    if (over > 12.0).any():
+    # a contact shows as a residual far beyond its robust spread (1.48 MAD: what the bulk of
+    # the samples, untouched, spread by)
+    robust = 1.4826 * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+    over = np.abs(r).max(axis=0) / np.maximum(robust, 1e-6)
+    if (over > TOUCHED).any():
         j = int(np.argmax(over))
-        warnings.warn(f"joint {j + 1}'s residual reaches {over[j]:.0f} times its RMS in the held-out part: "
-                      "was something touching the robot?", VfsensorWarning, stacklevel=3)
+        k = int(np.argmax(np.abs(r[:, j])))
+        warnings.warn(f"joint {j + 1}'s residual reaches {over[j]:.0f} times its spread at t = "
+                      f"{t[settled][k] - t[0]:.2f} s of the recording: was something touching the robot? "
+                      "(a calibration needs free motion)", VfsensorWarning, stacklevel=3)
