@@ -79,7 +79,7 @@ BARE_NAME = re.compile(r"(vfsensor( [a-z][a-z0-9-]*){0,2}|make [a-z-]+)")
 # slow tier (the demo, the speed benchmark and the bag figures among them, under a minute each).
 LONG = ("python bench/camera_free.py", "python bench/robots.py", "python bench/accuracy.py", "python bench/io.py",
         "python bench/bag.py --minutes", "python bench/live.py", "python bench/host.py",
-        "vfsensor bench --offline-minutes")
+        "vfsensor bench --offline-minutes", "python bench/calibration.py")
 RUN_LONG = os.environ.get("VFSENSOR_DOCS_LONG") == "1"
 
 

@@ -58,6 +58,7 @@ SCALE_PRIOR = 0.05  # std of a motor-current robot's torque constants about the 
 LINK_PRIOR = 0.2  # relative std of each link's inertial parameters about the URDF
 FALSE_ALARMS = 1.0  # [1/h] the stated false-alarm rate of the thresholds
 TOUCHED = 25.0  # a residual this many robust spreads out: a contact in the recording
+MIN_THRESHOLD = 0.1  # [Nm] the least detection threshold of a joint
 MIN_SIGMA = 4.0  # the thresholds' noise multiple never falls below this
 MARGIN = 1.5  # ... nor below this times the largest seen in the recording
 TORQUE_KINDS = ("sensor", "current")
@@ -620,6 +621,9 @@ def _spread(cal: Calibration, model: RobotModel, t: Array, q: Array, dq: Array, 
     cal.sigma = np.ones(cal.n)
     seen = np.abs(r) / (cal.thresholds(dq[settled], accel) + 1e-12)  # with sigma = 1
     cal.sigma = np.maximum(max(MIN_SIGMA, gaussian), MARGIN * seen.max(axis=0))
+    # no threshold under MIN_THRESHOLD: a quiet distal joint's spread is a few mNm, which a
+    # motion faster than the recording's exceeds with no contact at all
+    cal.envelope[0] = np.maximum(cal.envelope[0], MIN_THRESHOLD / cal.sigma)
     cal.residual_std = np.sqrt((r**2).mean(axis=0))
     # a contact shows as a residual far beyond its robust spread (1.48 MAD: what the bulk of
     # the samples, untouched, spread by)
