@@ -183,7 +183,7 @@ class ContactDetector:
         """Record the bias from residual samples taken at rest with nothing touching.
 
         Args:
-            residuals: (N, n) residual samples [Nm]; their mean is subtracted from now on,
+            residuals: (N, n) residual samples [Nm], N >= 2; their mean is subtracted from now on,
                 their standard deviation sets the automatic isolation levels.
         """
         try:
@@ -193,8 +193,9 @@ class ContactDetector:
                 from None
         if arr.ndim == 1:
             arr = arr[None, :]
-        if arr.ndim != 2 or arr.shape[1] != self.n or arr.shape[0] == 0:
-            raise InputError(f"tare needs (N, {self.n}) residual samples, got shape {np.shape(residuals)}")
+        if arr.ndim != 2 or arr.shape[1] != self.n or arr.shape[0] < 2:
+            raise InputError(f"tare needs (N, {self.n}) residual samples, N >= 2 (a bias and a spread), got shape "
+                             f"{np.shape(residuals)}")
         if not np.all(np.isfinite(arr)):
             raise InputError("tare residual samples contain NaN or infinite values")
         self.bias = arr.mean(axis=0)

@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfsensor.detection import NO_CONTACT
 from vfsensor.errors import InputError, VfsensorWarning
 from vfsensor.io.log import Log, iter_log
 from vfsensor.io.table import TableWriter, is_table, refuse_overwriting_inputs
@@ -157,7 +156,8 @@ def _check_rest(residuals: Array, q: Array, sensor: VirtualForceSensor, window: 
 def _tick(sensor: VirtualForceSensor, sample: Sample, frame: Frame | None = None) -> Estimate:
     t, q, tau, dq, bad = sample
     if bad:
-        return Estimate(t, np.full(sensor.robot.n, np.nan), NO_CONTACT, valid=False, fault="bad sample in the log")
+        return Estimate(t, np.full(sensor.robot.n, np.nan), sensor.detector.detection, valid=False,
+                        fault="bad sample in the log")  # (the verdict stands across it: a contact goes on)
     if frame is None:
         return sensor.update(t, q, tau, dq)
     return sensor.update(t, q, tau, dq, depth=frame[1], hands=frame[2])

@@ -292,6 +292,8 @@ class VirtualForceSensor:
         self._q: Array | None = None
         self._valid_from = -np.inf
         self._hold_until = -np.inf  # no contact is declared before this time [s]: the observer settles
+        self._leap_from: float | None = None  # the time before the gap the last sample opened
+        self._reopen = False  # that sample was out of sequence: restart at this one
         self._jumped = False  # the last sample was rejected for a joint jump
         self._last = np.zeros(self.robot.n)
 
@@ -364,7 +366,8 @@ class VirtualForceSensor:
         sample = self._sample(t, q, tau, dq)
         if isinstance(sample, str):
             t_val = _float(t)
-            return Estimate(t_val if math.isfinite(t_val) else np.nan, self._last.copy(), NO_CONTACT,
+            # the detector's verdict stands across a rejected sample (a contact goes on)
+            return Estimate(t_val if math.isfinite(t_val) else np.nan, self._last.copy(), self.detector.detection,
                             valid=False, fault=sample)
         return self._tick(*sample, depth, hands)
 
@@ -439,8 +442,14 @@ class VirtualForceSensor:
         fault = None
         if self._t is None:  # the observer starts: no contact until it has settled
             self._hold_until = max(self._hold_until, t + self._settle)
-        if self._t is not None and t - self._t > self.max_gap:
+        leap = self._leap_from
+        self._leap_from = None  # a gap is confirmed by the sample after it
+        if self._reopen:
+            self._reopen = False
+            fault = "restarted after a time stamp out of sequence"
+        elif self._t is not None and t - self._t > self.max_gap:
             fault = f"restarted after a {t - self._t:.3f} s gap"
+            self._leap_from = self._t if leap is None else leap
         elif self._jumped and self._leapt(q):
             fault = "restarted where the joints jumped to"
         if fault is not None:
@@ -512,7 +521,12 @@ class VirtualForceSensor:
         if not math.isfinite(t_val):
             return f"time stamp {t!r} is not a finite number"
         if self._t is not None and t_val <= self._t:
-            return f"time stamp {t_val} does not follow {self._t}"
+            if self._leap_from is None or t_val <= self._leap_from:
+                return f"time stamp {t_val} does not follow {self._t}"
+            # the sample that opened a gap came from the future (t + 1 s, a clock's glitch):
+            # the genuine ones go on after the time before it; the observer restarts there
+            self._t, self._q, self._jumped = self._leap_from, None, False
+            self._leap_from, self._reopen = None, True
         # One copy (the caller may refill its arrays in place) and one comparison for all:
         # finite, within the bounds (NaN compares False), q no farther than the drives reach.
         stepping = self._q is not None and self._t is not None and t_val - self._t <= self.max_gap
