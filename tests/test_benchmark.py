@@ -9,11 +9,13 @@ from vfsensor.benchmark import tick_figures
 
 def test_every_tick_is_timed_beside_its_floor_and_the_host_baseline_beside_the_residual_ticks() -> None:
     fig = tick_figures(ticks=1000)
-    for name in ("no_contact", "contact", "hands", "two_contacts", "residual"):
+    for name in ("no_contact", "contact", "hands", "two_contacts", "residual", "calibrated", "calibrated_contact"):
         median, p99, ratio = fig[f"tick_{name}_us"], fig[f"tick_{name}_p99_us"], fig[f"tick_{name}_ratio"]
         assert 0 < median <= p99 and np.isfinite(p99), name
         assert ratio > 1.0, name  # a tick does at least the floor's Pinocchio calls
     assert fig["tick_residual_max_us"] >= fig["tick_residual_p99_us"]
+    # a calibration's ticks cost their twins' and its friction and thresholds: dearer, not another kind
+    assert 1.0 < fig["calibrated_cost"] < 3.0 and 1.0 < fig["calibrated_contact_cost"] < 3.0
     # a contact located from the residual searches on every tick: several times a carried one
     # (each against its own floor: the host's speed drifts between the cases)
     assert fig["tick_residual_ratio"] > 2 * fig["tick_contact_ratio"]

@@ -211,7 +211,8 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
         median, p99 = _stats(times)
         out[f"tick_{name}_us"], out[f"tick_{name}_p99_us"] = median, p99
         out[f"tick_{name}_ratio"] = median / (1e6 * case_floor)
-    out["tick_residual_max_us"] = 1e6 * max(times)
+        if name == "residual":
+            out["tick_residual_max_us"] = 1e6 * max(times)
     out["host_median_us"], out["host_max_us"] = 1e6 * float(np.median(host)), 1e6 * max(host)
     floor_us, floor_p99 = _stats(floor)
     out = {"floor_us": floor_us, "floor_p99_us": floor_p99} | out
