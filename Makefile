@@ -12,7 +12,7 @@ LOCK := requirements.lock.txt
 BUILD_REQS := 'setuptools>=68' wheel pip
 UV_VERSION := 0.13.15
 TOOLS := .venv-tools
-EXTRAS := test,robots,xacro
+EXTRAS := test,robots,xacro,docs
 DEMO_OUT ?= demo-out
 export MUJOCO_GL ?= egl
 # uv must not fetch a Python of its own: it resolves for 3.10-3.13 from the markers alone.
