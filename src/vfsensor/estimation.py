@@ -227,6 +227,9 @@ class ForceEstimate:
         _, inv, Vt, weight, var = self._factors
         if weight is None and not isinstance(var, np.ndarray) and self.rank:  # sqrt(diag(V diag(inv^2) V^T) var)
             std = np.sqrt((inv * inv * var) @ np.square(Vt[: self.rank]))
+        elif "covariance" not in self._derived:  # the diagonal alone: sum_j gain_ij^2 var_j
+            square = np.square(self.gain)
+            std = np.sqrt(square @ var if isinstance(var, np.ndarray) else var * square.sum(axis=1))
         else:
             std = np.sqrt(np.maximum(self.covariance.diagonal(), 0.0))
         return std.reshape(-1, 3) if self.moments is None else std.reshape(-1, 6)[:, :3]
