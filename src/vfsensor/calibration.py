@@ -318,8 +318,6 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     model._kinematics_of = None
     Ys = np.array(rows)  # (T, n, 10 n)
     b = np.array(rhs)  # (T, n)
-    # the Coulomb term is a step at a reversal: its feature is the step filtered as the torque
-    # is (the step of the filtered velocity would be sharper than the filtered torque's)
     blocks, names = _design(Ys, dq_f[train], ddq_f[train], np.array(urdf), n, links, current)
     A = np.concatenate(blocks, axis=2)  # (T, n, p)
     prior, lower, upper = _prior(model, nominal, names, links)
@@ -334,22 +332,7 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
     # tells little (a scale against the masses, say).
     share = math.sqrt(min(1.0, (t[train[-1]] - t[train[0]]) * 2.0 * CUTOFF / len(train)))
     w = share / np.maximum(b.std(axis=0), 1e-3)
-    # the Coulomb term's smoothing per joint (how sharp its reversal is): the candidate that
-    # fits each joint's rows best (its column touches that joint's rows alone)
-    coulomb_cols = [p for p, (kind, _) in enumerate(names) if kind == "coulomb"]
-    fits = []
-    for eps in SMOOTHINGS:
-        A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / eps), fs)[train])
-        R, c = _compress(A, b, w, prior)
-        x = _bounded(R, c, lower / prior, upper / prior) * prior
-        fits.append(np.sqrt(((b - np.einsum("tjp,p->tj", A, x)) ** 2).mean(axis=0)))
-    best = np.argmin(np.array(fits), axis=0)
-    smoothing = np.array(SMOOTHINGS)[best]
-    A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
-    R, c = _compress(A, b, w, prior)
-    x = _bounded(R, c, lower / prior, upper / prior) * prior
-    smoothing = _refine_smoothing(A, b, x, names, smoothing, dq, fs, train)
-    A[:, :, coulomb_cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
+    smoothing = _fit_smoothing(A, b, w, prior, lower, upper, names, dq, fs, train)
     x = np.zeros(A.shape[2])
     for _ in range(3):
         R, c = _compress(A, b, w, prior)
@@ -361,25 +344,8 @@ def calibrate(robot: str | RobotModel, t: Any, q: Any, dq: Any, tau: Any, *, tor
         A[:, :, : len(cols)] *= (1.0 + x[scales])[None, :, None]
         fixed[scales] = True
         x = _fit_holding(A, b, w, prior, lower, upper, x, fixed)
-    first = n - len(cols) // 10  # the first fitted link (0-based)
-    # every link a physical body: one whose fit is not is moved to the nearest one (its
-    # pseudo-inertia's negative eigenvalues raised to zero: such a fit strays in directions
-    # the motion hardly excites) and held there while the rest is fitted again
-    held: dict[int, Array] = {}
-    for _ in range(n + 1):
-        inertias = nominal.copy()
-        inertias[first:] += x[: len(cols)].reshape(-1, 10)
-        odd = [i for i in range(first, n) if i not in held and not consistent(inertias[i])]
-        if not odd:
-            break
-        held |= {i: _nearest_body(inertias[i]) for i in odd}
-        for i in odd:
-            part = slice(10 * (i - first), 10 * (i - first) + 10)
-            x[part], fixed[part] = held[i] - nominal[i], True
-        x = _fit_holding(A, b, w, prior, lower, upper, x, fixed)
-    for i, params in held.items():
-        inertias[i] = params
-    notes = [f"link {i + 1}: the fit was no physical body; moved to the nearest one" for i in sorted(held)]
+    x, inertias, held = _physical_links(A, b, w, prior, lower, upper, x, fixed, nominal, n - len(cols) // 10)
+    notes = [f"link {i + 1}: the fit was no physical body; moved to the nearest one" for i in held]
     drives = _drives(x, names, n)
     s = 1.0 + drives["scale"]  # measured / true torque
     cal = Calibration(model.name, urdf_hash(model), recording, datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -447,6 +413,53 @@ def _design(Y: Array, dq: Array, ddq: Array, urdf: Array, n: int, links: bool,
         blocks.append(_diagonal(values))
         names += [(kind, j) for j in range(n)]
     return blocks, names
+
+
+def _fit_smoothing(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array,
+                   names: list[tuple[str, int]], dq: Array, fs: float, train: NDArray[np.intp]) -> Array:
+    """Each joint's Coulomb smoothing [rad/s] (how sharp its reversal is), its Coulomb columns
+    of A set to it. The Coulomb term is a step at a reversal: its feature is the step filtered
+    as the torque is (the step of the filtered velocity would be sharper than the filtered
+    torque's). Of the grid SMOOTHINGS, the one that fits each joint's rows best (its column
+    touches that joint's rows alone), then refined between that one's neighbours."""
+    cols = [p for p, (kind, _) in enumerate(names) if kind == "coulomb"]
+    fits = []
+    for eps in SMOOTHINGS:
+        A[:, :, cols] = _diagonal(_lowpass(np.tanh(dq / eps), fs)[train])
+        R, c = _compress(A, b, w, prior)
+        x = _bounded(R, c, lower / prior, upper / prior) * prior
+        fits.append(np.sqrt(((b - np.einsum("tjp,p->tj", A, x)) ** 2).mean(axis=0)))
+    smoothing = np.array(SMOOTHINGS)[np.argmin(np.array(fits), axis=0)]
+    A[:, :, cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
+    R, c = _compress(A, b, w, prior)
+    x = _bounded(R, c, lower / prior, upper / prior) * prior
+    smoothing = _refine_smoothing(A, b, x, names, smoothing, dq, fs, train)
+    A[:, :, cols] = _diagonal(_lowpass(np.tanh(dq / smoothing), fs)[train])
+    return smoothing
+
+
+def _physical_links(A: Array, b: Array, w: Array, prior: Array, lower: Array, upper: Array, x: Array,
+                    fixed: NDArray[np.bool_], nominal: Array, first: int) -> tuple[Array, Array, list[int]]:
+    """Every fitted link (``first``..n-1, 0-based) a physical body: one whose fit is not is
+    moved to the nearest one (its pseudo-inertia's negative eigenvalues raised to zero: such a
+    fit strays in directions the motion hardly excites) and held there while the rest is
+    fitted again. The unknowns, the (n, 10) links' parameters, and the links moved."""
+    n = len(nominal)
+    held: dict[int, Array] = {}
+    for _ in range(n + 1):
+        inertias = nominal.copy()
+        inertias[first:] += x[: 10 * (n - first)].reshape(-1, 10)
+        odd = [i for i in range(first, n) if i not in held and not consistent(inertias[i])]
+        if not odd:
+            break
+        for i in odd:
+            held[i] = _nearest_body(inertias[i])
+            part = slice(10 * (i - first), 10 * (i - first) + 10)
+            x[part], fixed[part] = held[i] - nominal[i], True
+        x = _fit_holding(A, b, w, prior, lower, upper, x, fixed)
+    for i, params in held.items():
+        inertias[i] = params
+    return x, inertias, sorted(held)
 
 
 def _refine_smoothing(A: Array, b: Array, x: Array, names: list[tuple[str, int]], smoothing: Array, dq: Array,
