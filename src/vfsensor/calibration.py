@@ -190,7 +190,7 @@ class Calibration:
         """Read a CAL.toml written by ``save``; InputError naming the file and key when malformed."""
         from vfsensor.io.toml import read_toml
 
-        data = read_toml(path)
+        data = read_toml(path, "calibration")
 
         def get(table: str, key: str) -> Any:
             try:

@@ -18,7 +18,6 @@ The keys become options placed before those of the command line, so the command 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -70,18 +69,10 @@ def commands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentPars
 
 def config_arguments(path: str, parser: argparse.ArgumentParser, command: str) -> list[str]:
     """The options a configuration file gives ``command``, as command-line tokens."""
-    if sys.version_info >= (3, 11):  # imported here: most runs have no configuration file
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
+    from vfsensor.io.toml import read_toml  # imported here: most runs have no configuration file
 
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read the configuration {file}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{file}: not a valid TOML file: {exc}") from None
+    data = read_toml(file, "configuration")
     subs = commands(parser)
     known = {name: _options(p) for name, p in subs.items()}
     everywhere = set().union(*known.values())

@@ -53,10 +53,15 @@ def dumps(tables: dict[str, dict[str, Any]], header: str = "") -> str:
 
 
 def write_toml(path: str | Path, tables: dict[str, dict[str, Any]], header: str = "") -> Path:
-    """Write ``tables`` (see ``dumps``) to ``path`` atomically (a temporary file renamed)."""
+    """Write ``tables`` (see ``dumps``) to ``path`` atomically (a temporary file renamed, named
+    as every output's: a killed run's leftover is removed by the next run)."""
+    from vfsensor.io.table import remove_stale, temporary_prefix
+
     path = Path(path)
     text = dumps(tables, header)
-    fd, name = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
+    remove_stale(path.resolve())  # (what a killed run left, named as the tables' writer names it)
+    fd, name = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=temporary_prefix(path),
+                                suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
@@ -67,14 +72,13 @@ def write_toml(path: str | Path, tables: dict[str, dict[str, Any]], header: str 
     return path
 
 
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """The tables of a TOML file; InputError naming the file when it is missing or malformed."""
+def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
+    """The tables of a TOML file; InputError naming the file (``what`` it is) when it cannot
+    be read or is malformed."""
     path = Path(path)
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a folder, not a TOML file") from None
+    except OSError as exc:
+        raise InputError(f"cannot read the {what} {path}: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not a valid TOML file ({exc})") from None
+        raise InputError(f"{path}: not a valid TOML file: {exc}") from None
