@@ -135,8 +135,7 @@ class Calibration:
         """A copy of ``robot`` with the calibrated inertial parameters and rotor inertia."""
         self.check(robot)
         out = robot.with_inertias([pin.Inertia.FromDynamicParameters(p) for p in self.inertias])
-        out.pin.armature = np.asarray(self.rotor_inertia, dtype=float).copy()
-        out.data = out.pin.createData()
+        out.pin.armature = np.asarray(self.rotor_inertia, dtype=float).copy()  # (the model's: data need not change)
         return out
 
     def friction(self) -> JointFriction:
@@ -157,9 +156,8 @@ class Calibration:
     def thresholds(self, dq: Array, ddq: Array) -> Array:
         """(n,) detection thresholds [Nm] at joint speeds dq [rad/s] and accelerations ddq
         [rad/s^2] (ddq low-passed as ``envelope`` says), for (n,) or (N, n) arrays."""
-        a, b, c, d = self.envelope
-        rest = 1.0 - np.tanh(np.abs(dq) / self.smoothing)
-        return self.sigma * (a + b * np.abs(dq) + c * np.abs(ddq) + d * rest)
+        noise, stiction = self.envelope_thresholds().parts(np.asarray(dq), np.asarray(ddq))
+        return noise + stiction
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

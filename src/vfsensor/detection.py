@@ -79,6 +79,13 @@ class Envelope:
         """(n,) the thresholds [Nm] of a robot at rest."""
         return self.a + self.stiction
 
+    def parts(self, dq: Array, ddq: Array) -> tuple[Array, Array]:
+        """The thresholds' noise part and stiction part [Nm] at joint velocities dq [rad/s] and
+        (low-passed) accelerations ddq [rad/s^2], each (n,) or (N, n) as they are."""
+        speed = np.abs(dq)
+        return (self.a + self.b * speed + self.c * np.abs(ddq),
+                self.stiction * (1.0 - np.tanh(speed / self.smoothing)))
+
 
 class ContactDetector:
     """Residual thresholding with hysteresis, link isolation and collision classification.
@@ -248,9 +255,7 @@ class ContactDetector:
         velocities, else the fixed per-joint ones (mode "joint") or the norm threshold."""
         env = self.envelope
         if env is not None and self._stale and self._dq_prev is not None:
-            speed = np.abs(self._dq_prev)
-            self._noise = env.a + env.b * speed + env.c * np.abs(self._ddq)
-            self._stiction = env.stiction * (1.0 - np.tanh(speed / env.smoothing))
+            self._noise, self._stiction = env.parts(self._dq_prev, self._ddq)
             self._now = self._noise + self._stiction
             self._stale = False
         return self._now

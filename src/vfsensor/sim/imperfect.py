@@ -123,7 +123,6 @@ class Imperfections:
                                         R @ np.diag(world.model.body_inertia[body]) @ R.T))
         true = robot.with_inertias(inertias)
         true.pin.armature = self.rotor_inertia.copy()
-        true.data = true.pin.createData()
         friction = JointFriction(self.viscous, self.coulomb, self.smoothing, offset=self.offset / self.torque_scale)
         return MomentumObserver(true, gain, friction, torque_scale=1.0 / self.torque_scale)
 
