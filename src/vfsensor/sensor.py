@@ -406,8 +406,8 @@ class VirtualForceSensor:
             out = [self._tick(tk, qk, tauk, None, None, None, given)
                    for tk, qk, tauk in zip(t_arr.tolist(), q_b, tau_b)]
         else:  # the observer's balance for the whole block at once (no gap, no pending jump: no restart)
-            if self._t is None:
-                self._hold_until = max(self._hold_until, float(t_arr[0]) + self._settle)
+            if self._t is None:  # the observer starts: no contact until it has settled
+                self.hold_detection(float(t_arr[0]) + self._settle)
             raws, states = self.observer.step_many(t_arr, q_b, tau_b, values[:, 2 * n:])
             out = [self._verdict(tk, raw, state, "settling after a restart" if tk < self._valid_from else None,
                                  None, None, given) for tk, raw, state in zip(t_arr.tolist(), raws, states)]
@@ -441,7 +441,7 @@ class VirtualForceSensor:
         given points to ``_estimate_given``."""
         fault = None
         if self._t is None:  # the observer starts: no contact until it has settled
-            self._hold_until = max(self._hold_until, t + self._settle)
+            self.hold_detection(t + self._settle)
         leap = self._leap_from
         self._leap_from = None  # a gap is confirmed by the sample after it
         if self._reopen:
@@ -458,7 +458,7 @@ class VirtualForceSensor:
             self.detector.reset()
             self._seen = []
             self._valid_from = t + self._settle
-            self._hold_until = max(self._hold_until, self._valid_from)
+            self.hold_detection(self._valid_from)
         elif t < self._valid_from:
             fault = "settling after a restart"
         self._t, self._q = t, q
