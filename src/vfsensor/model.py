@@ -310,17 +310,13 @@ class RobotModel:
         """A copy with masses scaled by 1 + N(0, mass_rel) and centres of mass moved by
         N(0, com_abs) [m] per axis: the model error a real identification leaves."""
         rng = np.random.default_rng(seed)
-        other = copy.copy(self)
-        other.pin = self.pin.copy()
+        inertias = []
         for j in range(1, self.n + 1):
             inertia = self.pin.inertias[j]
             scale = max(0.2, 1.0 + rng.normal(0.0, mass_rel))
-            other.pin.inertias[j] = pin.Inertia(inertia.mass * scale,
-                                                inertia.lever + rng.normal(0.0, com_abs, 3),
-                                                inertia.inertia * scale)
-        other.data = other.pin.createData()
-        other._kinematics_of = None
-        return other
+            inertias.append(pin.Inertia(inertia.mass * scale, inertia.lever + rng.normal(0.0, com_abs, 3),
+                                        inertia.inertia * scale))
+        return self.with_inertias(inertias)
 
     def with_inertias(self, inertias: list[pin.Inertia]) -> RobotModel:
         """A copy whose n links have these inertias (``pin.Inertia`` each, in the joint frames)."""
