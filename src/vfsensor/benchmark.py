@@ -197,7 +197,7 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     cases["residual"] = (VirtualForceSensor(robot, gain=100.0), touched, None)
     # a calibration's observer (friction, offsets, torque scale) and detector (thresholds that
     # follow the motion): the same ticks dearer by what they compute
-    calibration = _calibration(robot)
+    calibration, _ = _calibration(robot)
     # the torques the calibrated robot measures on the same motion (and under the same force)
     measured = (motion(calibration.model(robot), ticks)[3] + calibration.friction().torque(dq)) \
         / calibration.torque_scale
@@ -223,9 +223,10 @@ def tick_figures(ticks: int = 3000) -> dict[str, Any]:
     return out
 
 
-def _calibration(robot: RobotModel) -> Any:
-    """A calibration of an imperfect LWR from 10 s of its free motion (the speed, not the fit,
-    is what the ticks measure; its gain is the benchmark's)."""
+def _calibration(robot: RobotModel, seconds: float = 10.0, seed: int = 1, gain: float = 100.0) -> tuple[Any, float]:
+    """A calibration of an imperfect ``robot`` from ``seconds`` of its free motion at 1 kHz
+    (drawn from ``seed``), and the seconds the fit took. For the ticks, 10 s: their speed, not
+    the fit, is what they measure (the gain is theirs)."""
     import warnings
 
     from vfsensor.calibration import calibrate
@@ -233,32 +234,21 @@ def _calibration(robot: RobotModel) -> Any:
     from vfsensor.sim.scenarios import free_motion
     from vfsensor.sim.world import SensorNoise
 
-    rec = free_motion(10.0, SensorNoise.realistic(1), robot=robot, imperfect=Imperfections.draw(robot, 1),
-                      motion_seed=1)
+    rec = free_motion(seconds, SensorNoise.realistic(seed), robot=robot, imperfect=Imperfections.draw(robot, seed),
+                      motion_seed=seed)
+    start = time.perf_counter()
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # (10 s: the short recording's notice)
-        return calibrate(robot, rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau"), gain=100.0)
+        warnings.simplefilter("ignore")  # (under 30 s: the short recording's notice)
+        cal = calibrate(robot, rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau"), gain=gain)
+    return cal, time.perf_counter() - start
 
 
 def calibration_figures(seconds: float = 60.0) -> dict[str, Any]:
     """Time [s] to calibrate from a recording of ``seconds`` of an imperfect LWR's free motion
     at 1 kHz (the fit and the thresholds' run over it), and the fit's own figure: the
     held-out residual RMS after over before (largest joint)."""
-    import warnings
-
-    from vfsensor.calibration import calibrate
-    from vfsensor.sim.imperfect import Imperfections
-    from vfsensor.sim.scenarios import free_motion
-    from vfsensor.sim.world import SensorNoise
-
-    robot = RobotModel("lwr4")
-    rec = free_motion(seconds, SensorNoise.realistic(2), robot=robot, imperfect=Imperfections.draw(robot, 2),
-                      motion_seed=2)
-    t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        cal = calibrate(robot, rec.array("t"), rec.array("q"), rec.array("dq"), rec.array("tau"))
-    return {"calibrate_s": time.perf_counter() - t0, "calibrate_minutes": seconds / 60.0,
+    cal, took = _calibration(RobotModel("lwr4"), seconds, seed=2, gain=50.0)
+    return {"calibrate_s": took, "calibrate_minutes": seconds / 60.0,
             "calibrate_rms_ratio": float(np.max(cal.rms_after / cal.rms_before))}
 
 
