@@ -41,27 +41,19 @@ class JointFriction:
     offset: Any = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("viscous", "coulomb"):
+        # each a finite scalar or (n,) vector; friction never pushes, a smoothing is a width
+        for name, least, strict in (("viscous", 0.0, False), ("coulomb", 0.0, False), ("offset", -np.inf, False),
+                                    ("smoothing", 0.0, True)):
+            given = getattr(self, name)
             try:
-                value = np.asarray(getattr(self, name), dtype=float)
+                value = np.asarray(given, dtype=float) if not isinstance(given, (bool, np.bool_)) else None
             except (TypeError, ValueError):
-                raise InputError(f"friction {name} must be numeric, got {getattr(self, name)!r}") from None
-            if value.ndim > 1 or not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise InputError(f"friction {name} must be a finite scalar or (n,) vector >= 0, got {value}")
-            object.__setattr__(self, name, value)
-        offset = np.asarray(self.offset, dtype=float) if not isinstance(self.offset, (bool, np.bool_)) else None
-        if offset is None or offset.ndim > 1 or not np.all(np.isfinite(offset)):
-            raise InputError(f"friction offset must be a finite scalar or (n,) vector [Nm], got {self.offset!r}")
-        object.__setattr__(self, "offset", offset)
-        try:
-            smoothing = np.asarray(self.smoothing, dtype=float)
-        except (TypeError, ValueError):
-            smoothing = np.asarray(np.nan)
-        if isinstance(self.smoothing, (bool, np.bool_)) or smoothing.ndim > 1 or not np.all(smoothing > 0) \
-                or not np.all(np.isfinite(smoothing)):
-            raise InputError(f"friction smoothing [rad/s] must be a finite scalar or (n,) vector > 0, "
-                             f"got {self.smoothing!r}")
-        object.__setattr__(self, "smoothing", float(smoothing) if smoothing.ndim == 0 else smoothing)
+                value = None
+            if value is None or value.ndim > 1 or not np.all(np.isfinite(value)) \
+                    or np.any(value <= least if strict else value < least):
+                bound = "" if least == -np.inf else f" {'>' if strict else '>='} {least:g}"
+                raise InputError(f"friction {name} must be a finite scalar or (n,) vector{bound}, got {given!r}")
+            object.__setattr__(self, name, float(value) if name == "smoothing" and value.ndim == 0 else value)
 
     def torque(self, dq: Array) -> Array:
         """Friction torque [Nm] opposing the motion at joint velocities dq [rad/s]."""
